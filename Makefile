@@ -1,0 +1,32 @@
+# The two commands of the README, plus the set-up they share. Everything installs itself:
+# a virtual environment in .venv (the CPU build of torch first, so nothing pulls a CUDA build),
+# then the project with its test extras, then the Debian packages the tests need (as root).
+VENV    ?= .venv
+PYTHON  ?= python3
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: demo test install system-deps bench clean
+
+demo: install system-deps
+	$(VENV)/bin/curiosity demo
+
+test: install system-deps
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+system-deps:
+	@bash scripts/system-deps.sh
+
+clean:
+	rm -rf $(VENV) .pytest_cache build *.egg-info

@@ -1,0 +1,63 @@
+"""The ``curiosity`` command line: one console script, one module per subcommand.
+
+Each subcommand lives in ``hil/cli/<name>.py`` and exposes ``add_parser(subparsers)``, which
+declares its arguments and sets ``func`` (called with the parsed namespace, returning an exit
+code). Modules must keep heavy imports (torch, mujoco, mavsdk) inside their functions so that
+``curiosity --help`` stays instant. Parsing lives only here, at the edge; the work itself is a
+plain function in the package that owns it, callable from tests.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+#: Subcommands in the order ``--help`` lists them (see DESIGN.md §2). A name whose module does not
+#: exist yet is simply not offered.
+COMMANDS = (
+    "world", "trainee", "rollout", "train", "evaluate",
+    "sitl", "fly", "operator", "demo", "log", "bench",
+)
+
+
+class UsageError(Exception):
+    """A bad argument or configuration value: printed as ``curiosity: error: ...``, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="curiosity",
+        description=(
+            "A drone that trains its own object detector in flight while asking a human for as "
+            "little help as possible (after Teng & Iannucci, 'Learning to Learn in Simulation')."
+        ),
+        epilog="Run 'curiosity COMMAND --help' for the options of one command.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        module_name = f"hil.cli.{name}"
+        if importlib.util.find_spec(module_name) is None:
+            continue
+        importlib.import_module(module_name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"curiosity {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"curiosity {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
