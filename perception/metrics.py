@@ -1,0 +1,150 @@
+"""Average precision at IoU 0.5 for one class over a set of views (paper §Reward: P_i).
+
+The paper scores the trainee by the AP of its detector over the views of a scene. This module
+computes that figure exactly as COCO's reference evaluator does (``pycocotools`` COCOeval with
+``iouThrs=[0.5]``, area range "all", ``maxDets=[100]``, one category), but vectorised over all
+views at once with numpy instead of a Python loop over images:
+
+1. per view, keep the ``max_dets`` highest-scoring detections (ties keep their given order);
+2. per view, walk its detections from the highest score down: the first one whose IoU with the
+   view's ground-truth box is ≥ 0.5 is a true positive, every other detection a false positive
+   (each view holds at most one ground-truth box: the subject; a view without one, NaN, only
+   contributes false positives);
+3. merge all views, sort by score (stable: ties in view order, then in per-view order, as
+   COCOeval's merge sort does), accumulate precision and recall, make precision monotone from the
+   right, and average it at the 101 recall thresholds 0, 0.01, ..., 1.
+
+Boxes are pixels ``x1, y1, x2, y2``. Agreement with pycocotools to 1e-6 is tested on randomised
+cases and on real detector outputs (tests/perception/test_metrics.py).
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+IOU_THRESHOLD = 0.5
+"""COCO's AP50 threshold; the paper's AP (it used SSD's VOC-style AP at 0.5)."""
+MAX_DETS = 100
+"""COCOeval's default largest maxDets: detections per view beyond the 100 best are ignored."""
+RECALL_THRESHOLDS = np.linspace(0.0, 1.0, 101)
+"""COCOeval's recThrs: precision is averaged at these 101 recall levels."""
+
+
+def _check_boxes(name: str, boxes: np.ndarray, allow_nan: bool) -> np.ndarray:
+    boxes = np.asarray(boxes, dtype=np.float64)
+    if boxes.ndim != 2 or boxes.shape[1] != 4:
+        raise ValueError(f"{name} must have shape [n, 4] (x1, y1, x2, y2), got {boxes.shape}")
+    finite = np.isfinite(boxes)
+    rows_nan = np.isnan(boxes).all(axis=1) if allow_nan else np.zeros(len(boxes), bool)
+    bad = ~finite.all(axis=1) & ~rows_nan
+    if bad.any():
+        raise ValueError(f"{name} row {int(np.flatnonzero(bad)[0])} is not finite: "
+                         f"{boxes[bad][0].tolist()} (use a whole row of NaN for 'no box')")
+    ok = ~rows_nan
+    inverted = ok & ((boxes[:, 2] < boxes[:, 0]) | (boxes[:, 3] < boxes[:, 1]))
+    if inverted.any():
+        raise ValueError(f"{name} row {int(np.flatnonzero(inverted)[0])} has x2 < x1 or y2 < y1: "
+                         f"{boxes[inverted][0].tolist()}")
+    return boxes
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise IoU of two ``[n, 4]`` arrays of x1, y1, x2, y2 boxes (0 where the union is 0)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    iw = np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0])
+    ih = np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1])
+    inter = np.clip(iw, 0.0, None) * np.clip(ih, 0.0, None)
+    area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
+    area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
+    union = area_a + area_b - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.where(union > 0.0, inter / union, 0.0)
+    return iou
+
+
+def average_precision_flat(boxes: np.ndarray, scores: np.ndarray, view_ids: np.ndarray,
+                           gt_boxes: np.ndarray, max_dets: int = MAX_DETS) -> float:
+    """AP@0.5 from detections given as flat arrays.
+
+    ``boxes`` ``[D, 4]``, ``scores`` ``[D]`` and ``view_ids`` ``[D]`` (an index into ``gt_boxes``)
+    list every detection of every view; within a view, detections keep their given order for ties.
+    ``gt_boxes`` ``[V, 4]`` holds each view's subject box, or a row of NaN where it is not visible.
+    Raises ``ValueError`` for malformed input and when no view has a ground-truth box (AP is then
+    undefined; COCOeval reports -1).
+    """
+    gt = _check_boxes("gt_boxes", gt_boxes, allow_nan=True)
+    boxes = _check_boxes("detection boxes", boxes, allow_nan=False)
+    scores = np.asarray(scores, dtype=np.float64).reshape(-1)
+    view_ids = np.asarray(view_ids).reshape(-1)
+    if not (len(scores) == len(view_ids) == len(boxes)):
+        raise ValueError(f"detections disagree in length: {len(boxes)} boxes, {len(scores)} scores, "
+                         f"{len(view_ids)} view ids")
+    if not np.isfinite(scores).all():
+        raise ValueError("detection scores must be finite")
+    if len(view_ids) and (not np.issubdtype(view_ids.dtype, np.integer)
+                          or view_ids.min() < 0 or view_ids.max() >= len(gt)):
+        raise ValueError(f"view ids must be integers in 0..{len(gt) - 1}")
+    if max_dets < 1:
+        raise ValueError(f"max_dets must be at least 1, got {max_dets}")
+    has_gt = ~np.isnan(gt).any(axis=1)
+    n_gt = int(has_gt.sum())
+    if n_gt == 0:
+        raise ValueError("no view has a ground-truth box: AP is undefined")
+    if len(scores) == 0:
+        return 0.0
+
+    # Per view, by score descending; ties keep the given order (COCOeval's per-image mergesort).
+    order = np.lexsort((np.arange(len(scores)), -scores, view_ids))
+    v = view_ids[order]
+    s = scores[order]
+    first = np.r_[True, v[1:] != v[:-1]]
+    start = np.flatnonzero(first)
+    rank = np.arange(len(v)) - np.repeat(start, np.diff(np.r_[start, len(v)]))
+    keep = rank < max_dets
+    order, v, s = order[keep], v[keep], s[keep]
+
+    # A detection matches if its view has a box and IoU >= 0.5; only the first match per view is a TP.
+    iou = box_iou(boxes[order], np.nan_to_num(gt[v]))
+    match = has_gt[v] & (iou >= IOU_THRESHOLD)
+    tp = np.zeros(len(v), dtype=bool)
+    if match.any():
+        idx = np.flatnonzero(match)
+        first_match = idx[np.r_[True, v[idx][1:] != v[idx][:-1]]]
+        tp[first_match] = True
+
+    # Merge views: stable by score, so ties keep view order then per-view order.
+    merged = np.argsort(-s, kind="mergesort")
+    tp = tp[merged]
+    tp_sum = np.cumsum(tp, dtype=np.float64)
+    fp_sum = np.cumsum(~tp, dtype=np.float64)
+    recall = tp_sum / n_gt
+    precision = tp_sum / (tp_sum + fp_sum + np.spacing(1))
+    precision = np.maximum.accumulate(precision[::-1])[::-1]
+    inds = np.searchsorted(recall, RECALL_THRESHOLDS, side="left")
+    q = np.zeros(len(RECALL_THRESHOLDS))
+    valid = inds < len(precision)
+    q[valid] = precision[inds[valid]]
+    return float(q.mean())
+
+
+def average_precision(det_boxes: Sequence[np.ndarray], det_scores: Sequence[np.ndarray],
+                      gt_boxes: np.ndarray, max_dets: int = MAX_DETS) -> float:
+    """AP@0.5 for one class over views.
+
+    ``det_boxes[i]`` ``[M_i, 4]`` and ``det_scores[i]`` ``[M_i]`` are view ``i``'s detections;
+    ``gt_boxes`` ``[V, 4]`` the subject's box per view (a row of NaN where it is not visible).
+    """
+    if len(det_boxes) != len(det_scores):
+        raise ValueError(f"{len(det_boxes)} views of boxes but {len(det_scores)} views of scores")
+    gt = np.asarray(gt_boxes, dtype=np.float64)
+    if gt.ndim != 2 or len(gt) != len(det_boxes):
+        raise ValueError(f"gt_boxes must have shape [{len(det_boxes)}, 4] (one row per view), got {gt.shape}")
+    counts = [len(np.asarray(s).reshape(-1)) for s in det_scores]
+    view_ids = np.repeat(np.arange(len(counts)), counts)
+    boxes = (np.concatenate([np.asarray(b, np.float64).reshape(-1, 4) for b in det_boxes])
+             if det_boxes else np.zeros((0, 4)))
+    scores = (np.concatenate([np.asarray(s, np.float64).reshape(-1) for s in det_scores])
+              if det_scores else np.zeros(0))
+    return average_precision_flat(boxes, scores, view_ids, gt, max_dets=max_dets)
