@@ -1,0 +1,68 @@
+"""``curiosity rollout``: evaluation episodes of a policy on evaluation scenes."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _seed_range(text: str) -> tuple[int, ...]:
+    try:
+        a, b = (int(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds takes A:B (a half-open range of evaluation seeds), got {text!r}")
+    if not 0 <= a < b:
+        raise argparse.ArgumentTypeError(f"--seeds A:B needs 0 <= A < B, got {text!r}")
+    return tuple(range(a, b))
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "rollout", help="evaluate a policy on evaluation scenes (ITB_t, ITB_u, P_telapsed)",
+        description="Run evaluation-mode episodes (AP over all 180 views, ending after --seconds of "
+        "elapsed time) of a policy on evaluation seeds, write per-episode traces and a summary "
+        "with the paper's ITB_t and ITB_u for the whole episode and the first minute.")
+    p.add_argument("--policy", default="heuristic", help="random | heuristic (default: heuristic)")
+    p.add_argument("--platform", choices=["A", "B"], default="A",
+                   help="A: 2.5 m/s, t_train 0.305 s; B: 10 m/s, 2.5 s (default: A)")
+    p.add_argument("--wn", type=float, default=0.0, help="w_n, the weight of the annoyance penalty (default 0)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--scenes", type=int, default=None, help="the first N evaluation seeds (default 20)")
+    group.add_argument("--seeds", type=_seed_range, default=None, help="evaluation seeds A:B (half-open)")
+    p.add_argument("--seconds", type=float, default=300.0, help="elapsed time per episode (default 300)")
+    p.add_argument("--out", type=Path, default=None, help="directory for traces, summary.json and plots")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from hil.cli import UsageError
+    from hil.cli.bench import format_table
+    from perception.world import seeds as world_seeds
+    from policy.rollout import RolloutConfig, run_rollout
+
+    if args.seeds is not None:
+        seeds = args.seeds
+        bad = [s for s in seeds if s not in world_seeds.EVAL_SEEDS]
+        if bad:
+            raise UsageError(f"seed {bad[0]} is not an evaluation seed (they are {world_seeds.EVAL_SEEDS})")
+    else:
+        n = 20 if args.scenes is None else args.scenes
+        if not 1 <= n <= len(world_seeds.EVAL_SEEDS):
+            raise UsageError(f"--scenes must be in 1..{len(world_seeds.EVAL_SEEDS)}, got {n}")
+        seeds = tuple(world_seeds.EVAL_SEEDS[:n])
+    if not 0.0 <= args.wn <= 1.0:
+        raise UsageError(f"--wn must lie in [0, 1], got {args.wn}")
+    if not args.seconds > 0:
+        raise UsageError(f"--seconds must be positive, got {args.seconds}")
+    if args.policy not in ("random", "heuristic"):
+        raise UsageError(f"unknown --policy {args.policy!r}: use random or heuristic "
+                         "(agent checkpoints come with the curiosity agent)")
+    summary = run_rollout(RolloutConfig(policy=args.policy, platform=args.platform, w_n=args.wn,
+                                        seeds=seeds, seconds=args.seconds, out=args.out))
+    print(format_table(summary))
+    if args.out:
+        print(f"traces and plots in {args.out}")
+    if args.json:
+        print(json.dumps(summary))
+    return 0

@@ -1,0 +1,89 @@
+"""Hand-written policies the curiosity agent must beat. Both see only what the agent sees (the
+observation), so they can fly the same daemon.
+
+* :class:`RandomPolicy`: uniform over the six actions (the paper's Random).
+* :class:`HeuristicPolicy`: ask when not tracking; while tracking, stay and train until the
+  detector is confident on the tracked box (or ``max_stays`` rounds), then move on, training during
+  transit; mostly orbital steps, with a radial step every ``orbit_steps`` moves so that the trainee
+  sees the subject from every orbit. A request that leaves it not tracking (nothing to annotate, or
+  the tracker gave up at once) is followed by a move, not by another request.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flight.timing import BACKWARD, FORWARD, LEFT, REQUEST, STAY
+
+
+class RandomPolicy:
+    """Uniform over the six actions, from its own seeded generator."""
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, obs: dict) -> int:
+        return int(self.rng.integers(6))
+
+
+@dataclass
+class HeuristicConfig:
+    confident: float = 0.6
+    """Move on once the best detection overlapping the tracked box has this confidence."""
+    max_stays: int = 4
+    """... or after this many training rounds at one grid point."""
+    orbit_steps: int = 4
+    """A radial step after this many orbital steps."""
+
+
+class HeuristicPolicy:
+    def __init__(self, cfg: HeuristicConfig | None = None):
+        self.cfg = cfg or HeuristicConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self.last = None
+        self.stays = 0
+        self.moves = 0
+        self.inward = True
+
+    def _move(self, position: np.ndarray) -> int:
+        self.stays = 0
+        self.moves += 1
+        if self.moves % (self.cfg.orbit_steps + 1):
+            return LEFT
+        r_frac = float(position[1])
+        if r_frac < 0.2:            # at r_min: turn outward
+            self.inward = False
+        elif r_frac > 0.99:         # at r_max: turn inward
+            self.inward = True
+        return FORWARD if self.inward else BACKWARD
+
+    def __call__(self, obs: dict) -> int:
+        view, position = obs["view"], obs["position"]
+        tracked = view[..., 3] > 0
+        if not tracked.any():
+            action = self._move(position) if self.last == REQUEST else REQUEST
+        else:
+            confidence = float(view[..., 4][tracked].max()) / 255.0
+            if confidence < self.cfg.confident and self.stays < self.cfg.max_stays:
+                self.stays += 1
+                action = STAY
+            else:
+                action = self._move(position)
+        self.last = action
+        return action
+
+
+def make_policy(spec: str, seed: int = 0):
+    """``random`` or ``heuristic``; agent checkpoints come with the curiosity agent."""
+    if spec == "random":
+        return RandomPolicy(seed)
+    if spec == "heuristic":
+        return HeuristicPolicy()
+    raise ValueError(f"unknown policy {spec!r}: use 'random' or 'heuristic' "
+                     "(a trained agent's checkpoint path needs the curiosity agent, not built yet)")
