@@ -1,0 +1,265 @@
+"""The trainee: the detector that is trained online, one minibatch gradient step per round (§Trainee).
+
+The detector (:mod:`perception.detector`) is a frozen backbone and a small head. Only the head
+is trained in flight, so the backbone's features of a view never change during an episode and
+can be computed once per scene: that is the **cached path** the environment uses
+(:meth:`Trainee.prepare_views`, then ``*_cached``). The **plain path** (frames in) is the same code
+run on features computed on the spot, so both give bit-identical results (tested):
+
+* features are always computed one frame at a time (oneDNN's convolutions are not batch-size
+  invariant to the last bit, so batching frames would make the two paths drift by ~1e-7);
+* the head runs on the same batch of features in both paths.
+
+**A training round** (:meth:`Trainee.train_round`) is one optimiser step (Adam, ``lr``) on a
+minibatch of the current labelled view plus up to ``replay_size`` earlier labelled views of this
+episode, drawn uniformly without replacement from the last ``replay_capacity`` (the trainee's own
+seeded generator draws them, so an episode is reproducible). There is no image augmentation: with
+a frozen backbone an augmented image would need its own cached features; the replay supplies the
+variety. A round on a frame without a box is an error, not a no-op.
+
+:meth:`Trainee.reset` restores the head and the optimiser to the base model, clears the replay and
+reseeds the generator: bit-exact, no file read.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from perception.detector import (Backbone, DetectorConfig, Head, decode, detection_loss, frames_to_tensor,
+                                 make_targets, to_cells)
+from perception.metrics import average_precision_flat
+from perception.weights import BASE_WEIGHTS, load_weights
+
+
+@dataclass(frozen=True)
+class TraineeConfig:
+    """Parameters of the trainee (paper §Trainee). Paper values where it gives them, else ours."""
+
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Detector architecture; must match the weights file."""
+    weights_path: str | None = None
+    """Base model to load; None = the shipped ``perception/weights/base.pt`` (the paper's pre-trained SSD)."""
+    lr: float = 2e-3
+    """Online learning rate of the head (Adam). Ours: set so that the oracle schedule needs 50-300
+    rounds to reach AP 0.85 and 50 rounds on one view do not collapse AP (docs/BENCHMARKS.md)."""
+    replay_size: int = 3
+    """Earlier labelled views added to each round's minibatch (ours; the paper trains on one view)."""
+    replay_capacity: int = 64
+    """Labelled views the replay remembers, newest first out of the window (ours)."""
+    reg_weight: float = 1.0
+    """Weight of the box-regression loss against the objectness loss (CenterNet's size weight is 0.1
+    on pixel sizes; ours regresses log sizes, on a similar scale to the focal loss)."""
+    score_threshold: float = 0.3
+    """Detections at or above this confidence are what the agent's state draws (paper §State: SSD
+    output threshold 0.3). ``detect`` returns every peak; this is for callers."""
+    seed: int = 0
+    """Seed of the replay draws after ``reset()`` without a seed."""
+    torch_threads: int | None = 1
+    """``torch.set_num_threads`` applied on construction (process-wide; None leaves it). One thread:
+    the ops are small, two threads gained little here, and it leaves the second core to the
+    environment or renderer (docs/BENCHMARKS.md)."""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.lr) and self.lr > 0):
+            raise ValueError(f"TraineeConfig.lr must be a positive number, got {self.lr}")
+        if self.replay_size < 0 or self.replay_capacity < self.replay_size:
+            raise ValueError(f"TraineeConfig needs 0 ≤ replay_size ≤ replay_capacity, got "
+                             f"{self.replay_size} and {self.replay_capacity}")
+        if not (self.reg_weight >= 0 and np.isfinite(self.reg_weight)):
+            raise ValueError(f"TraineeConfig.reg_weight must be ≥ 0, got {self.reg_weight}")
+        if not 0.0 <= self.score_threshold <= 1.0:
+            raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
+        if self.torch_threads is not None and self.torch_threads < 1:
+            raise ValueError(f"TraineeConfig.torch_threads must be ≥ 1 or None, got {self.torch_threads}")
+
+
+@dataclass(frozen=True)
+class ViewCache:
+    """Backbone features of a scene's views, made by :meth:`Trainee.prepare_views`.
+
+    It depends only on the frames and the (frozen) backbone, not on training: keep it for a scene
+    and reuse it across episodes and ``reset()``.
+    """
+
+    features: torch.Tensor
+    """float32 ``[V, G·G, C]``: per-cell features, channels last."""
+    backbone_key: int
+    """Identity of the backbone that made it (a cache from another trainee is refused)."""
+
+    @property
+    def n_views(self) -> int:
+        return int(self.features.shape[0])
+
+
+def check_frame(frame: np.ndarray, size: int, name: str = "frame") -> None:
+    if not isinstance(frame, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array, got {type(frame).__name__}")
+    if frame.dtype != np.uint8:
+        raise ValueError(f"{name} must be uint8 RGB, got dtype {frame.dtype}")
+    if frame.shape[-3:] != (size, size, 3):
+        raise ValueError(f"{name} must have shape [..., {size}, {size}, 3], got {frame.shape}")
+
+
+def check_box(box, size: int) -> np.ndarray:
+    """A box as float64 x1, y1, x2, y2 inside the ``size`` × ``size`` image, or ValueError."""
+    b = np.asarray(box, dtype=np.float64) if box is not None else None
+    if b is None or b.shape != (4,):
+        raise ValueError(f"box must be 4 numbers x1, y1, x2, y2 in pixels, got {box!r}")
+    if not np.isfinite(b).all():
+        raise ValueError(f"box is not finite (NaN means 'no subject': nothing to train on): {b.tolist()}")
+    if b[2] <= b[0] or b[3] <= b[1]:
+        raise ValueError(f"box has zero or negative area (need x2 > x1 and y2 > y1): {b.tolist()}")
+    if b[0] < 0 or b[1] < 0 or b[2] > size or b[3] > size:
+        raise ValueError(f"box lies outside the {size}×{size} image: {b.tolist()}")
+    return b
+
+
+class Trainee:
+    """The online-trained detector. See the module docstring for what a round does."""
+
+    def __init__(self, cfg: TraineeConfig | None = None, *, backbone: Backbone | None = None,
+                 head: Head | None = None):
+        """Load the base model from ``cfg.weights_path`` (default: shipped), or take ``backbone``
+        and ``head`` modules as they are (pre-training and tests)."""
+        self.cfg = cfg or TraineeConfig()
+        if self.cfg.torch_threads is not None:
+            torch.set_num_threads(self.cfg.torch_threads)
+        dcfg = self.cfg.detector
+        self.backbone = Backbone(dcfg)
+        self.head = Head(dcfg)
+        if backbone is not None or head is not None:
+            if backbone is None or head is None:
+                raise ValueError("pass both backbone and head, or neither")
+            self.backbone.load_state_dict(backbone.state_dict())
+            self.head.load_state_dict(head.state_dict())
+            self.meta: dict = {"source": "modules"}
+        else:
+            path = self.cfg.weights_path or BASE_WEIGHTS
+            payload = load_weights(path, dcfg.arch(), self.backbone.state_dict(), self.head.state_dict())
+            self.backbone.load_state_dict(payload["backbone"])
+            self.head.load_state_dict(payload["head"])
+            self.meta = {"source": str(path), **payload["meta"]}
+        self.backbone.eval().requires_grad_(False)
+        self.head.train()
+        self._base_head = [p.detach().clone() for p in self.head.parameters()]
+        self._backbone_key = id(self.backbone)
+        self.reset()
+
+    # ----------------------------------------------------------------------------- episode state
+    def reset(self, seed: int | None = None) -> None:
+        """Back to the base model for a new episode: head weights, optimiser, replay, generator."""
+        with torch.no_grad():
+            for p, base in zip(self.head.parameters(), self._base_head):
+                p.copy_(base)
+        self.optimizer = torch.optim.Adam(self.head.parameters(), lr=self.cfg.lr, foreach=True)
+        self._replay: deque[tuple[torch.Tensor, np.ndarray]] = deque(maxlen=self.cfg.replay_capacity)
+        self._rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
+        self.rounds = 0
+
+    def head_state(self) -> list[torch.Tensor]:
+        """Copies of the head's parameters (for tests and checkpoints)."""
+        return [p.detach().clone() for p in self.head.parameters()]
+
+    # ------------------------------------------------------------------------------ features
+    def _features(self, frames: np.ndarray) -> torch.Tensor:
+        with torch.no_grad():
+            return torch.cat([to_cells(self.backbone(frames_to_tensor(frames[i:i + 1]))) for i in range(len(frames))])
+
+    def prepare_views(self, frames: np.ndarray) -> ViewCache:
+        """Backbone features of ``frames`` uint8 ``[V, N, N, 3]``, once per scene."""
+        check_frame(frames, self.cfg.detector.image_size, "frames")
+        if frames.ndim != 4 or len(frames) == 0:
+            raise ValueError(f"frames must have shape [V, N, N, 3] with V ≥ 1, got {frames.shape}")
+        return ViewCache(self._features(frames), self._backbone_key)
+
+    def _check_cache(self, cache: ViewCache) -> None:
+        if not isinstance(cache, ViewCache) or cache.backbone_key != self._backbone_key:
+            raise ValueError("cache was not made by this trainee's prepare_views")
+
+    def _indices(self, cache: ViewCache, view_indices) -> torch.Tensor:
+        idx = np.asarray(view_indices).reshape(-1)
+        if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= cache.n_views):
+            raise ValueError(f"view indices must be integers in 0..{cache.n_views - 1}, got {view_indices!r}")
+        return torch.from_numpy(idx.astype(np.int64))
+
+    # ------------------------------------------------------------------------------ training
+    def _train_step(self, feat: torch.Tensor, box: np.ndarray) -> float:
+        picks = []
+        if self._replay and self.cfg.replay_size:
+            n = min(self.cfg.replay_size, len(self._replay))
+            picks = [self._replay[i] for i in self._rng.choice(len(self._replay), size=n, replace=False)]
+        feats = torch.cat([feat] + [f for f, _ in picks])
+        targets = make_targets([box[None]] + [b[None] for _, b in picks], self.cfg.detector)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss = detection_loss(self.head(feats), targets, self.cfg.reg_weight)
+        loss.backward()
+        self.optimizer.step()
+        self._replay.append((feat, box))
+        self.rounds += 1
+        return float(loss.detach())
+
+    def train_round(self, frame: np.ndarray, box) -> float:
+        """One training round on ``frame`` uint8 ``[N, N, 3]`` with the subject's ``box``
+        (x1, y1, x2, y2 pixels). Returns the minibatch loss before the step. Bad input raises
+        ValueError and changes nothing."""
+        size = self.cfg.detector.image_size
+        check_frame(frame, size)
+        if frame.ndim != 3:
+            raise ValueError(f"frame must have shape [{size}, {size}, 3], got {frame.shape}")
+        b = check_box(box, size)
+        return self._train_step(self._features(frame[None]), b)
+
+    def train_round_cached(self, cache: ViewCache, view_index: int, box) -> float:
+        """:meth:`train_round` on view ``view_index`` of a prepared scene (bit-identical)."""
+        self._check_cache(cache)
+        if isinstance(view_index, (bool, np.bool_)) or not isinstance(view_index, (int, np.integer)) \
+                or not 0 <= view_index < cache.n_views:
+            raise ValueError(f"view_index must be an integer in 0..{cache.n_views - 1}, got {view_index!r}")
+        b = check_box(box, self.cfg.detector.image_size)
+        return self._train_step(cache.features[int(view_index):int(view_index) + 1], b)
+
+    # ----------------------------------------------------------------------------- detection
+    def _detect_feats(self, feats: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        with torch.inference_mode():
+            boxes, scores = decode(self.head(feats), self.cfg.detector)
+        return boxes.numpy(), scores.numpy()
+
+    def detect(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Detections on one frame: boxes float32 ``[M, 4]`` (pixels) and scores float32 ``[M]``,
+        best first (every local peak up to ``top_k``; the state draws those ≥ ``score_threshold``)."""
+        check_frame(frame, self.cfg.detector.image_size)
+        if frame.ndim != 3:
+            raise ValueError(f"frame must have shape [N, N, 3], got {frame.shape}")
+        return self.detect_cached(self.prepare_views(frame[None]), [0])[0]
+
+    def detect_cached(self, cache: ViewCache, view_indices) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Detections on the given views of a prepared scene, one ``(boxes, scores)`` per view."""
+        self._check_cache(cache)
+        idx = self._indices(cache, view_indices)
+        if len(idx) == 0:
+            return []
+        boxes, scores = self._detect_feats(cache.features.index_select(0, idx))
+        keep = scores > 0.0
+        return [(boxes[i][keep[i]], scores[i][keep[i]]) for i in range(len(idx))]
+
+    # ------------------------------------------------------------------------------------ AP
+    def average_precision(self, frames: np.ndarray, gt_boxes: np.ndarray) -> float:
+        """AP@0.5 of the current detector over ``frames`` uint8 ``[V, N, N, 3]`` against
+        ``gt_boxes`` float ``[V, 4]`` (a NaN row where the subject is not visible)."""
+        cache = self.prepare_views(frames)
+        return self.average_precision_cached(cache, np.arange(cache.n_views), gt_boxes)
+
+    def average_precision_cached(self, cache: ViewCache, view_indices, gt_boxes: np.ndarray) -> float:
+        """AP@0.5 over the given views of a prepared scene (``gt_boxes`` one row per index)."""
+        self._check_cache(cache)
+        idx = self._indices(cache, view_indices)
+        gt = np.asarray(gt_boxes, dtype=np.float64)
+        if gt.shape != (len(idx), 4):
+            raise ValueError(f"gt_boxes must have shape [{len(idx)}, 4], got {gt.shape}")
+        boxes, scores = self._detect_feats(cache.features.index_select(0, idx))
+        keep = scores > 0.0
+        view_ids = np.broadcast_to(np.arange(len(idx))[:, None], scores.shape)
+        return average_precision_flat(boxes[keep], scores[keep], view_ids[keep], gt)

@@ -1,0 +1,104 @@
+"""Detector weights files: the shipped base model and the checked reader and writer for them.
+
+A weights file is a ``torch.save`` of a plain dictionary (read back with ``weights_only=True``,
+so it can hold no code)::
+
+    {"format": "curiosity-detector", "version": 1,
+     "arch": DetectorConfig.arch(),          # must equal the reader's configuration
+     "backbone": state_dict, "head": state_dict,
+     "meta": {...}}                           # how it was made: seeds, steps, losses
+
+``base.pt`` beside this module is the base model that ``curiosity trainee pretrain`` produced
+(see perception/pretrain.py and the README); the trainee loads it by default. Files are written
+atomically (a temporary file renamed over the target), so a crash never leaves half a file.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+FORMAT = "curiosity-detector"
+VERSION = 1
+BASE_WEIGHTS = Path(__file__).with_name("base.pt")
+"""The shipped base model (the paper's pre-trained detector, §Trainee)."""
+
+
+class WeightsError(ValueError):
+    """A weights file that cannot be used: missing, corrupt, or made for another architecture."""
+
+
+def save_weights(path: str | Path, arch: dict, backbone: dict, head: dict, meta: dict | None = None) -> Path:
+    """Write a weights file atomically and return its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": FORMAT, "version": VERSION, "arch": dict(arch),
+               "backbone": {k: v.detach().clone().contiguous() for k, v in backbone.items()},
+               "head": {k: v.detach().clone().contiguous() for k, v in head.items()},
+               "meta": dict(meta or {})}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _check_state(path: Path, part: str, got: dict, expected: dict) -> None:
+    missing = sorted(set(expected) - set(got))
+    unexpected = sorted(set(got) - set(expected))
+    if missing or unexpected:
+        raise WeightsError(f"{path}: {part} tensors do not match this detector "
+                           f"(missing {missing}, unexpected {unexpected})")
+    for key, ref in expected.items():
+        value = got[key]
+        if not isinstance(value, torch.Tensor):
+            raise WeightsError(f"{path}: {part}.{key} is not a tensor")
+        if tuple(value.shape) != tuple(ref.shape):
+            raise WeightsError(f"{path}: {part}.{key} has shape {tuple(value.shape)}, "
+                               f"this detector needs {tuple(ref.shape)}")
+        if value.dtype != ref.dtype:
+            raise WeightsError(f"{path}: {part}.{key} has dtype {value.dtype}, expected {ref.dtype}")
+        if not torch.isfinite(value).all():
+            raise WeightsError(f"{path}: {part}.{key} holds NaN or infinite values")
+
+
+def load_weights(path: str | Path, arch: dict, backbone_template: dict, head_template: dict) -> dict:
+    """Read and check a weights file against the expected architecture and tensor shapes.
+
+    Returns the payload (``backbone``, ``head``, ``meta``...). Raises :class:`WeightsError` naming
+    the file and what is wrong: missing, unreadable, not a detector file, another version, another
+    architecture (field by field), or tensors of the wrong name, shape, dtype or value.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"{path}: no such weights file (run 'curiosity trainee pretrain' to make one)")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a damaged file
+        raise WeightsError(f"{path}: corrupt or unreadable weights file ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise WeightsError(f"{path}: not a curiosity detector weights file")
+    if payload.get("version") != VERSION:
+        raise WeightsError(f"{path}: weights format version {payload.get('version')}, this code reads {VERSION}")
+    got_arch = payload.get("arch")
+    if not isinstance(got_arch, dict):
+        raise WeightsError(f"{path}: no architecture record")
+    diffs = [f"{k}: file {got_arch.get(k)!r} vs config {v!r}" for k, v in arch.items() if got_arch.get(k) != v]
+    diffs += [f"{k}: file {got_arch[k]!r}, unknown here" for k in got_arch if k not in arch]
+    if diffs:
+        raise WeightsError(f"{path}: architecture mismatch ({'; '.join(diffs)})")
+    for part, template in (("backbone", backbone_template), ("head", head_template)):
+        state = payload.get(part)
+        if not isinstance(state, dict):
+            raise WeightsError(f"{path}: no {part} tensors")
+        _check_state(path, part, state, template)
+    payload.setdefault("meta", {})
+    return payload
