@@ -191,14 +191,14 @@ class SetpointShaper:
         step_d = self.vel[2] * dt_s
         if abs(step_d) >= abs(dd) and abs(dd) < lim * dt_s * 2.0:
             self.pos[2] = t.down_m
-            self.vel[2] = 0.0
+            self.vel[2] = v0[2] = 0.0  # arrived: no feed-forward spike from the snap
         else:
             self.pos[2] += step_d
         # Yaw.
         if t.yaw_rad is not None:
             err = wrap_pi(t.yaw_rad - self.yaw_rad)
             self.yaw_rad = wrap_pi(self.yaw_rad + _approach(0.0, err, cfg.yaw_rate_max_rad_s * dt_s))
-        self.acc = [(self.vel[i] - v0[i]) / dt_s for i in range(3)]
+        self.acc = [self._acc_xy[0], self._acc_xy[1], (self.vel[2] - v0[2]) / dt_s]
 
 
 class Cascade:

@@ -1,0 +1,89 @@
+"""Shared helpers for the SITL tests: free ports, an in-process vehicle, a raw pymavlink peer."""
+from __future__ import annotations
+
+import collections
+import math
+import socket
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from flight.sitl.clock import ClockConfig
+from flight.sitl.mavlink_endpoint import EndpointConfig
+from flight.sitl.vehicle_sim import SitlConfig, SitlVehicle
+
+
+def free_udp_port() -> int:
+    """A UDP port nobody is bound to right now (so parallel tests do not collide)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def make_vehicle(speed: float = math.inf, remote_port: int | None = None, **params) -> SitlVehicle:
+    """A SITL vehicle on free ports; step it by hand (``v.step()``) or run it (``v.start()``)."""
+    cfg = SitlConfig(endpoint=EndpointConfig(local_host="127.0.0.1", local_port=0,
+                                             remote_port=remote_port or free_udp_port()),
+                     clock=ClockConfig(speed=speed), params=params,
+                     telemetry_speed=None if math.isfinite(speed) else 1.0)
+    return SitlVehicle(cfg)
+
+
+def step_for(v: SitlVehicle, sim_s: float, until=None) -> float:
+    """Step ``v`` for up to ``sim_s`` sim seconds (or until ``until(v)``); returns the sim time used."""
+    t0 = v.t_s
+    while v.t_s - t0 < sim_s:
+        v.step()
+        if until is not None and until(v):
+            break
+    return v.t_s - t0
+
+
+class RawPeer:
+    """A bare MAVLink 2 peer on UDP (pymavlink): sends what it is told, collects what comes back."""
+
+    def __init__(self, vehicle_port: int, system_id: int = 250, component_id: int = 190) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.addr = ("127.0.0.1", vehicle_port)
+        self.mav = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.rx = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.rx.robust_parsing = True
+        self.inbox: collections.deque = collections.deque(maxlen=5000)
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.addr)
+
+    def send_raw(self, data: bytes) -> None:
+        self.sock.sendto(data, self.addr)
+
+    def collect(self, seconds: float) -> list:
+        """Messages that arrive in the next ``seconds`` (also kept in ``inbox`` for :meth:`wait_for`)."""
+        out = []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except socket.timeout:
+                continue
+            out.extend(m for m in (self.rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA")
+        self.inbox.extend(out)
+        return out
+
+    def wait_for(self, kind: str, predicate=lambda m: True, timeout_s: float = 3.0):
+        """The oldest unclaimed message of ``kind`` matching ``predicate`` (waiting if need be)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for m in list(self.inbox):
+                if m.get_type() == kind and predicate(m):
+                    self.inbox.remove(m)
+                    return m
+            if time.monotonic() >= deadline:
+                break
+            self.collect(0.05)
+        raise AssertionError(f"no {kind} within {timeout_s} s")
+
+    def close(self) -> None:
+        self.sock.close()
