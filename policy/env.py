@@ -1,0 +1,279 @@
+"""``CuriosityEnv``: the game the curiosity agent learns (paper §Problem Setup, Algorithm 1).
+
+The drone sits on a grid point of the exploration disk (6 orbits × 30 angles) over a generated
+scene. At each action-step the agent stays, asks the operator for a box, or moves one grid step;
+the trainee trains on the tracked (or annotated) box; the step costs the paper's time ``t_i``.
+
+**Observation** ``Dict(view=Box(0, 255, (84, 84, 5), uint8), position=Box(0, 1, (2,), float32))``:
+the RGB view, the tracked/ground-truth box filled with 255, the detections of confidence ≥ 0.3
+filled with ``255·c`` (lowest first), and ``[α/360, r/r_max]`` (see :mod:`policy.state`).
+
+**Actions** ``Discrete(6)`` in Algorithm 1's order:
+
+=====  =========  =======================================================================
+a      name       effect
+=====  =========  =======================================================================
+0      stay       a training round on the tracked box, if there is one
+1      request    the operator's box for the view (the visible ground truth, or "nothing to
+                  annotate"); a training round on it; the tracker starts on it
+2      left       a training round on the current view if tracked, then α ← α + Δα
+3      right      ... then α ← α − Δα (α wraps at 360°)
+4      forward    ... then r ← r − Δr if r > r_min (else the drone stays where it is)
+5      backward   ... then r ← r + Δr if r < r_max
+=====  =========  =======================================================================
+
+After every action the tracker is updated on the new view (Algorithm 1, last line); when it gives
+up the box is gone. Episodes start at α = 0, r = r_max, not tracking, with the trainee reset to its
+base model.
+
+**Time** ``t_i`` per :mod:`flight.timing`; ``info["t_elapsed"]`` accumulates it.
+
+**Reward** per :mod:`policy.reward`: ``R_T = w_p·R_l + (1 − w_p)·(w_n·R_behave + (1 − w_n)·R_time)``
+on the AP over the episode's reward views; ``R_T = 1`` on a win.
+
+**Episode end.** Training mode (``mode="train"``): AP over 30 random views drawn at reset;
+*terminated* on a win (AP ≥ 0.85 or AP − P_0 ≥ 0.70); *truncated* after 10,000 steps.
+Evaluation mode (``mode="eval"``): AP over all 180 views; no win; *truncated* once the elapsed
+time reaches ``eval_seconds`` (300 s, the paper's battery limit; a limit of time, not a state of
+the game, hence truncation).
+
+``info`` carries ``ap``, ``p0``, ``t_i``, ``t_elapsed``, ``clicks``, ``tracking``, ``trained``,
+``annotated``, ``orbit``, ``angle``, ``scene_seed`` and the reward terms (``r_l``, ``r_behave``,
+``r_time``, ``r_n``, ``reward``, ``win``).
+"""
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from flight.geometry import DiskConfig
+from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, PLATFORMS, REQUEST, RIGHT, STAY,
+                           TimingConfig, step_time_s)
+from perception.tracker import Tracker, TrackerConfig
+from perception.trainee import Trainee, TraineeConfig
+from policy.reward import RewardConfig, step_reward
+from policy.scenes import SceneSupply, training_pool
+from policy.state import draw_state, position_vector
+
+VIEW_SIZE = 84
+"""The agent's view (paper: 84×84, as in DQN)."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the game. Defaults: the paper's platform A, training mode."""
+
+    platform: str = "A"
+    """Platform profile, "A" (2.5 m/s, t_train 0.305 s) or "B" (10 m/s, 2.5 s) (paper §Experiments)."""
+    t_click_s: float = 0.9
+    """t_click: one human annotation (paper: 0.9 s)."""
+    t_idle_s: float | None = None
+    """A stay without training; None = t_train (our choice; flight.timing explains)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """w_p, w_n, c_t and the win condition (policy.reward)."""
+    mode: str = "train"
+    """"train": AP on 30 random views, ends on a win; "eval": AP on all views, ends on time."""
+    n_reward_views: int = 30
+    """Views the training-mode AP is computed on, drawn once per episode (paper: 30)."""
+    max_steps: int = 10_000
+    """Training-mode truncation (paper: 10,000 action-steps)."""
+    eval_seconds: float = 300.0
+    """Evaluation-mode episode length in elapsed time (paper: 5 minutes, the battery)."""
+    n_train_scenes: int = 2000
+    """Training episodes draw their scene from this many training seeds (policy.scenes)."""
+    eval_seeds: tuple[int, ...] | None = None
+    """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50."""
+    memory_scenes: int = 16
+    """Rendered scenes kept in memory (policy.scenes)."""
+    disk: DiskConfig = field(default_factory=DiskConfig)
+    """θ, d, orbits, Δα (flight.geometry)."""
+
+    def __post_init__(self) -> None:
+        if self.platform not in PLATFORMS:
+            raise ValueError(f"EnvConfig.platform must be one of {sorted(PLATFORMS)}, got {self.platform!r}")
+        if self.mode not in ("train", "eval"):
+            raise ValueError(f"EnvConfig.mode must be 'train' or 'eval', got {self.mode!r}")
+        if not 1 <= self.n_reward_views <= self.disk.n_views:
+            raise ValueError(f"EnvConfig.n_reward_views must be in 1..{self.disk.n_views}, got {self.n_reward_views}")
+        if self.max_steps < 1:
+            raise ValueError(f"EnvConfig.max_steps must be at least 1, got {self.max_steps}")
+        if not self.eval_seconds > 0:
+            raise ValueError(f"EnvConfig.eval_seconds must be positive, got {self.eval_seconds}")
+        self.timing  # validates t_click_s and t_idle_s
+
+    @property
+    def timing(self) -> TimingConfig:
+        return TimingConfig(PLATFORMS[self.platform], t_click_s=self.t_click_s, t_idle_s=self.t_idle_s)
+
+
+class CuriosityEnv(gym.Env):
+    __doc__ = __doc__
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None, *,
+                 trainee: Trainee | None = None, scenes: SceneSupply | None = None, **overrides):
+        cfg = config or EnvConfig()
+        if overrides:
+            cfg = EnvConfig(**{**cfg.__dict__, **overrides})
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.cfg, self.render_mode = cfg, render_mode
+        self.timing = cfg.timing
+        self.observation_space = spaces.Dict({
+            "view": spaces.Box(0, 255, (VIEW_SIZE, VIEW_SIZE, 5), np.uint8),
+            "position": spaces.Box(0.0, 1.0, (2,), np.float32),
+        })
+        self.action_space = spaces.Discrete(6)
+        self.trainee = trainee or Trainee(TraineeConfig())
+        self.tracker = Tracker(TrackerConfig())
+        self.scenes = scenes or SceneSupply(VIEW_SIZE, memory_scenes=cfg.memory_scenes)
+        self._pool = training_pool(cfg.n_train_scenes) if cfg.mode == "train" else None
+        self._eval_seeds = self._eval_seed_list()
+        self._episode = 0
+        self._cache_key = None
+        self.profile_s: dict[str, float] = defaultdict(float)
+        self._state = np.zeros((VIEW_SIZE, VIEW_SIZE, 5), np.uint8)
+
+    def _eval_seed_list(self) -> tuple[int, ...]:
+        from perception.world import seeds as world_seeds
+        if self.cfg.eval_seeds is None:
+            return tuple(int(s) for s in world_seeds.EVAL_SEEDS[:50])
+        for s in self.cfg.eval_seeds:
+            if int(s) not in world_seeds.EVAL_SEEDS:
+                raise ValueError(f"scene seed {s} is not an evaluation seed ({world_seeds.EVAL_SEEDS})")
+        return tuple(int(s) for s in self.cfg.eval_seeds)
+
+    # -- episode ---------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        t0 = time.perf_counter()
+        if "scene_seed" in options:
+            scene_seed = int(options["scene_seed"])
+        elif self.cfg.mode == "train":
+            scene_seed = int(self._pool[self.np_random.integers(len(self._pool))])
+        else:
+            scene_seed = self._eval_seeds[self._episode % len(self._eval_seeds)]
+        self._episode += 1
+        self.views = self.scenes.get(scene_seed)
+        if self._cache_key != scene_seed:
+            self.cache = self.trainee.prepare_views(self.views.rgb)
+            self._cache_key = scene_seed
+        self.profile_s["scene"] += time.perf_counter() - t0
+
+        n_views = self.cfg.disk.n_views
+        if self.cfg.mode == "train":
+            self.reward_views = np.sort(self.np_random.choice(n_views, self.cfg.n_reward_views, replace=False))
+        else:
+            self.reward_views = np.arange(n_views)
+        self.trainee.reset(seed=int(self.np_random.integers(2**31)))
+        self.tracker.reset()
+        self.k, self.j = self.cfg.disk.n_orbits - 1, 0
+        self.track_box = None
+        self.steps, self.clicks, self.t_elapsed = 0, 0, 0.0
+        self.p0 = self.ap = self._ap()
+        self.scene_seed = scene_seed
+        info = {"ap": self.ap, "p0": self.p0, "t_elapsed": 0.0, "clicks": 0, "tracking": False,
+                "scene_seed": scene_seed, "orbit": self.k, "angle": self.j}
+        return self._obs(), info
+
+    @property
+    def view_index(self) -> int:
+        return self.k * self.cfg.disk.n_angles + self.j
+
+    def _ap(self) -> float:
+        t0 = time.perf_counter()
+        ap = self.trainee.average_precision_cached(self.cache, self.reward_views, self.views.box[self.reward_views])
+        self.profile_s["trainee_ap"] += time.perf_counter() - t0
+        return float(ap)
+
+    def _train(self, box) -> None:
+        t0 = time.perf_counter()
+        self.trainee.train_round_cached(self.cache, self.view_index, box)
+        self.profile_s["trainee_train"] += time.perf_counter() - t0
+
+    # -- Algorithm 1, one action-step --------------------------------------------------------------
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action {action!r} is not one of 0..5 ({', '.join(ACTION_NAMES)})")
+        action = int(action)
+        disk = self.cfg.disk
+        r_m = disk.radius_m(self.k)
+        trained, annotated = False, True
+        if action == REQUEST:
+            self.clicks += 1
+            gt = self.views.box[self.view_index]
+            annotated = bool(self.views.visible[self.view_index])
+            if annotated:
+                self._train(gt)
+                trained = True
+                self._tracker_call(self.tracker.init, self.views.rgb[self.view_index], gt)
+                self.track_box = gt.copy()
+            else:
+                self.track_box = None          # the operator said there is nothing to annotate
+                self.tracker.reset()
+        elif self.track_box is not None:      # stay or move: train on the tracked current view
+            self._train(self.track_box)
+            trained = True
+        if action == LEFT:
+            self.j = (self.j + 1) % disk.n_angles
+        elif action == RIGHT:
+            self.j = (self.j - 1) % disk.n_angles
+        elif action == FORWARD and self.k > 0:
+            self.k -= 1
+        elif action == BACKWARD and self.k < disk.n_orbits - 1:
+            self.k += 1
+        if self.track_box is not None:         # updateTracker(v_{i+1})
+            self.track_box = self._tracker_call(self.tracker.update, self.views.rgb[self.view_index])
+
+        t_i = step_time_s(self.timing, action, r_m=r_m, dr_m=disk.dr_m, dalpha_deg=disk.dalpha_deg,
+                          trained=trained, annotated=annotated)
+        ap_prev = self.ap
+        if trained:                            # the weights changed only if a round ran
+            self.ap = self._ap()
+        self.steps += 1
+        self.t_elapsed += t_i
+        terms = step_reward(self.cfg.reward, action=action, ap=self.ap, ap_prev=ap_prev, p0=self.p0, t_i_s=t_i)
+        if self.cfg.mode == "train":
+            terminated = terms.win
+            truncated = not terminated and self.steps >= self.cfg.max_steps
+        else:
+            terminated = False
+            truncated = self.t_elapsed >= self.cfg.eval_seconds
+        info = {"ap": self.ap, "p0": self.p0, "t_i": t_i, "t_elapsed": self.t_elapsed,
+                "clicks": self.clicks, "tracking": self.track_box is not None, "trained": trained,
+                "annotated": annotated, "orbit": self.k, "angle": self.j, "scene_seed": self.scene_seed,
+                "action_name": ACTION_NAMES[action], **terms.as_dict()}
+        return self._obs(), float(terms.total), terminated, truncated, info
+
+    def _tracker_call(self, fn, *args):
+        t0 = time.perf_counter()
+        out = fn(*args)
+        self.profile_s["tracker"] += time.perf_counter() - t0
+        return out
+
+    def _obs(self) -> dict:
+        t0 = time.perf_counter()
+        (boxes, scores), = self.trainee.detect_cached(self.cache, [self.view_index])
+        t1 = time.perf_counter()
+        draw_state(self.views.rgb[self.view_index], self.track_box, boxes, scores, out=self._state)
+        disk = self.cfg.disk
+        position = position_vector(disk.alpha_deg(self.j), disk.radius_m(self.k), disk.r_max_m)
+        self.profile_s["trainee_detect"] += t1 - t0
+        self.profile_s["state"] += time.perf_counter() - t1
+        return {"view": self._state.copy(), "position": position}
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            state = self._state
+            out = state[..., :3].copy()
+            out[state[..., 3] > 0, 1] = 255              # tracked box tinted green
+            det = state[..., 4] > 0
+            out[det, 0] = np.maximum(out[det, 0], state[det, 4])   # detections tinted red by confidence
+            return out
+        return None
