@@ -198,6 +198,13 @@ class SceneRenderer:
         self._current = _SceneGL(scene, wh)
         return self._current
 
+    def load(self, scene: Scene) -> None:
+        """Build the scene's model and render context now (``render_*`` do it when needed)."""
+        disk = scene.disk
+        lays = [_disk_layout(s, disk.n_orbits, disk.n_angles, self.config.max_buffer_px) for s in self.sizes]
+        self._scene_gl(scene, (max(c * s for s, (c, _) in zip(self.sizes, lays)),
+                               max(r * s for s, (_, r) in zip(self.sizes, lays))))
+
     # -- drawing --
     def _draw(self, sgl: _SceneGL, poses, size: int, layout: tuple[int, int], groups, segment: bool) -> np.ndarray:
         """Tiles of every camera ``(position, forward, up)`` in ``poses``: uint8 [n, size, size, 3]
@@ -243,7 +250,9 @@ class SceneRenderer:
         for size in sizes:
             lay = layouts[size]
             rgb = self._draw(sgl, poses, size, lay, all_groups, segment=False)
-            mask = self._draw(sgl, poses, size, lay, all_groups, segment=True)
+            # The ground can be left out of the id pass: every object lies at z >= 0 and every disk
+            # camera above the ground, so the ground hides nothing and its pixels read 0 either way.
+            mask = self._draw(sgl, poses, size, lay, all_groups[1:], segment=True)
             alone = self._draw(sgl, poses, size, lay, (mjcf.GROUP_SUBJECT,), segment=True)
             min_px = truth.min_visible_px(size, self.config.min_visible_area_frac, self.config.min_visible_floor_px)
             unoccluded = (alone == ids["subject"][0]).sum(axis=(1, 2))
