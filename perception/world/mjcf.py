@@ -30,6 +30,8 @@ _BUILTIN = {"checker": mujoco.mjtBuiltin.mjBUILTIN_CHECKER, "gradient": mujoco.m
 _MARK = {"none": mujoco.mjtMark.mjMARK_NONE, "edge": mujoco.mjtMark.mjMARK_EDGE,
          "random": mujoco.mjtMark.mjMARK_RANDOM, "cross": mujoco.mjtMark.mjMARK_CROSS}
 GROUND_THICKNESS_M = 0.1
+SKY_TOP_RGB = (0.45, 0.62, 0.85)
+SKY_HORIZON_RGB = (0.85, 0.9, 0.95)
 
 
 def world_mesh(obj: SceneObject):
@@ -82,6 +84,9 @@ def build_model(scene: Scene, offscreen_wh: tuple[int, int]) -> mujoco.MjModel:
     vis.quality.offsamples = 0          # no multisampling: masks must be exact, and it is faster
     _add_ground(spec, scene)
     _add_light(spec, scene)
+    # a plain sky for render_pose (the disk views never see past the ground; render_disk skips it)
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=SKY_TOP_RGB, rgb2=SKY_HORIZON_RGB, width=32, height=32)
 
     palette = _palette(scene)
     width = palette.shape[1]

@@ -112,7 +112,7 @@ class _SceneGL:
     def free(self) -> None:
         self.con.free()
 
-    def prepare(self, groups: tuple[int, ...], segment: bool) -> np.ndarray | None:
+    def prepare(self, groups: tuple[int, ...], segment: bool, sky: bool = False) -> np.ndarray | None:
         """Fill the abstract scene with the geoms of ``groups``; the id lookup table if ``segment``."""
         for g in range(len(self.opt.geomgroup)):
             self.opt.geomgroup[g] = 1 if g in groups else 0
@@ -121,6 +121,7 @@ class _SceneGL:
         flags = mujoco.mjtRndFlag
         for f in (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_SKYBOX, flags.mjRND_FOG, flags.mjRND_HAZE):
             self.scn.flags[f] = 0
+        self.scn.flags[flags.mjRND_SKYBOX] = int(sky and not segment)
         self.scn.flags[flags.mjRND_SEGMENT] = int(segment)
         self.scn.flags[flags.mjRND_IDCOLOR] = int(segment)
         if not segment:
@@ -206,10 +207,11 @@ class SceneRenderer:
                                max(r * s for s, (_, r) in zip(self.sizes, lays))))
 
     # -- drawing --
-    def _draw(self, sgl: _SceneGL, poses, size: int, layout: tuple[int, int], groups, segment: bool) -> np.ndarray:
+    def _draw(self, sgl: _SceneGL, poses, size: int, layout: tuple[int, int], groups, segment: bool,
+              sky: bool = False) -> np.ndarray:
         """Tiles of every camera ``(position, forward, up)`` in ``poses``: uint8 [n, size, size, 3]
         (RGB) or instance ids uint8 [n, size, size]."""
-        lut = sgl.prepare(groups, segment)
+        lut = sgl.prepare(groups, segment, sky)
         cols, rows = layout
         per_pass = cols * rows
         out = np.empty((len(poses), size, size) + (() if segment else (3,)), np.uint8)
@@ -273,7 +275,7 @@ class SceneRenderer:
         """RGB uint8 [size, size, 3] and instance-id mask uint8 [size, size] from any camera pose.
 
         Mask ids: 0 ground (or nothing), 1 subject, 2.. confusors, then obstructions
-        (``Scene.instance_ids``). The sky, where seen, is black.
+        (``Scene.instance_ids``). Where the view passes over the horizon it shows a plain sky.
         """
         if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not MIN_SIZE <= size <= self.config.max_pose_size:
             raise ValueError(f"render_pose size must be an integer in {MIN_SIZE}..{self.config.max_pose_size}, got {size!r}")
@@ -281,6 +283,6 @@ class SceneRenderer:
         size = int(size)
         sgl = self._scene_gl(scene, (size, size))
         groups = (mjcf.GROUP_GROUND, mjcf.GROUP_SUBJECT, mjcf.GROUP_CONFUSOR, mjcf.GROUP_OBSTRUCTION)
-        rgb = self._draw(sgl, [axes], size, (1, 1), groups, segment=False)[0]
+        rgb = self._draw(sgl, [axes], size, (1, 1), groups, segment=False, sky=True)[0]
         mask = self._draw(sgl, [axes], size, (1, 1), groups, segment=True)[0]
         return rgb, mask

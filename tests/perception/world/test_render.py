@@ -139,6 +139,9 @@ def test_render_pose_from_a_low_oblique_pose_and_bad_input(renderer, views):
     pose = look_at_pose(s.east_m + 20.0, s.north_m, 5.0, (s.east_m, s.north_m, s.height_m / 2))
     rgb, mask = renderer.render_pose(scene, pose, 128)
     assert rgb.shape == (128, 128, 3) and (mask == 1).sum() > 500        # close up: the subject fills the view
+    from flight.geometry import CameraPose
+    sky, sky_mask = renderer.render_pose(scene, CameraPose(0.0, 0.0, 2.0, 0.0, -30.0), 32)   # looking up
+    assert np.all(sky_mask == 0) and sky[..., 2].mean() > sky[..., 0].mean() + 20           # a blue sky
     with pytest.raises(ValueError, match="size"):
         renderer.render_pose(scene, pose, 8)
     with pytest.raises(ValueError, match="not finite"):
