@@ -92,6 +92,11 @@ def _disk_layout(size: int, n_orbits: int, n_angles: int, max_px: int) -> tuple[
     return _layout(size, n_orbits * n_angles, max_px)
 
 
+def _disk_buffer(disk: DiskConfig, sizes, max_px: int) -> tuple[dict[int, tuple[int, int]], tuple[int, int]]:
+    """The tile layout of each size and the buffer (width, height) that holds the largest."""
+    layouts = {s: _disk_layout(s, disk.n_orbits, disk.n_angles, max_px) for s in sizes}
+    return layouts, (max(c * s for s, (c, _) in layouts.items()), max(r * s for s, (_, r) in layouts.items()))
+
 
 class _SceneGL:
     """The per-scene MuJoCo objects: model, data, render context, abstract scene."""
@@ -119,7 +124,7 @@ class _SceneGL:
         mujoco.mjv_updateScene(self.model, self.data, self.opt, self.pert, self.cam,
                                mujoco.mjtCatBit.mjCAT_ALL, self.scn)
         flags = mujoco.mjtRndFlag
-        for f in (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_SKYBOX, flags.mjRND_FOG, flags.mjRND_HAZE):
+        for f in (flags.mjRND_SHADOW, flags.mjRND_REFLECTION, flags.mjRND_FOG, flags.mjRND_HAZE):
             self.scn.flags[f] = 0
         self.scn.flags[flags.mjRND_SKYBOX] = int(sky and not segment)
         self.scn.flags[flags.mjRND_SEGMENT] = int(segment)
@@ -201,10 +206,7 @@ class SceneRenderer:
 
     def load(self, scene: Scene) -> None:
         """Build the scene's model and render context now (``render_*`` do it when needed)."""
-        disk = scene.disk
-        lays = [_disk_layout(s, disk.n_orbits, disk.n_angles, self.config.max_buffer_px) for s in self.sizes]
-        self._scene_gl(scene, (max(c * s for s, (c, _) in zip(self.sizes, lays)),
-                               max(r * s for s, (_, r) in zip(self.sizes, lays))))
+        self._scene_gl(scene, _disk_buffer(scene.disk, self.sizes, self.config.max_buffer_px)[1])
 
     # -- drawing --
     def _draw(self, sgl: _SceneGL, poses, size: int, layout: tuple[int, int], groups, segment: bool,
@@ -242,9 +244,8 @@ class SceneRenderer:
             raise ValueError(f"view sizes must be in {MIN_SIZE}..{MAX_SIZE}, got {sizes!r}")
         disk = scene.disk
         poses = _grid_axes(disk)
-        layouts = {s: _disk_layout(s, disk.n_orbits, disk.n_angles, self.config.max_buffer_px) for s in sizes}
-        sgl = self._scene_gl(scene, (max(c * s for s, (c, _) in layouts.items()),
-                                     max(r * s for s, (_, r) in layouts.items())))
+        layouts, need_wh = _disk_buffer(disk, sizes, self.config.max_buffer_px)
+        sgl = self._scene_gl(scene, need_wh)
         all_groups = (mjcf.GROUP_GROUND, mjcf.GROUP_SUBJECT, mjcf.GROUP_CONFUSOR, mjcf.GROUP_OBSTRUCTION)
         grid = (disk.n_orbits, disk.n_angles)
         ids = scene.instance_ids()

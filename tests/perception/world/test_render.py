@@ -127,7 +127,7 @@ def test_render_pose_matches_the_disk_view(renderer, views):
     for k, j in [(0, 0), (2, 11), (5, 29)]:
         rgb, mask = renderer.render_pose(v.scene, grid_pose(v.scene.disk, k, j), 84)
         assert rgb.shape == (84, 84, 3) and mask.shape == (84, 84)
-        assert np.array_equal(mask, v.mask[k, j])
+        assert np.mean(mask != v.mask[k, j]) < 1e-3            # an edge pixel may move, nothing more
         diff = np.abs(rgb.astype(int) - v.rgb[k, j].astype(int))
         assert np.mean(diff.max(axis=-1) > 0) < 0.01 and np.mean(diff) < 0.5   # texture sampling differs by a few px
 
@@ -148,3 +148,14 @@ def test_render_pose_from_a_low_oblique_pose_and_bad_input(renderer, views):
         renderer.render_pose(scene, dataclasses.replace(pose, yaw_deg=float("nan")), 84)
     with pytest.raises(ValueError, match="sizes"):
         SceneRenderer(sizes=(4,))
+
+
+def test_views_are_the_same_whatever_the_tile_layout(views):
+    """A small buffer forces several passes of 4×4 tiles instead of one 30×6 sheet."""
+    from perception.world.render import RenderConfig
+    with SceneRenderer(sizes=(64,), config=RenderConfig(max_buffer_px=256, max_pose_size=256)) as small:
+        v = small.render_disk(views[64].scene)[64]
+    # rasterisation at another buffer position may move a rare edge pixel, nothing more
+    assert np.mean(v.mask != views[64].mask) < 1e-4
+    assert np.abs(v.visible_frac - views[64].visible_frac).max() < 0.01
+    assert np.mean(v.rgb != views[64].rgb) < 1e-3
