@@ -20,6 +20,8 @@ TARGET_SCENE_S_84 = 0.5
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=7, help="scenes to time (at least 5; default 7)")
+    parser.add_argument("--trainee-size", type=int, default=None,
+                        help="time this size as scene_s_trainee instead of TRAINEE_SIZE (a what-if)")
 
 
 def _time_scenes(renderer, seeds, size: int) -> dict[str, list[float]]:
@@ -50,10 +52,13 @@ def run(args: argparse.Namespace) -> dict:
     from perception.world.render import SceneRenderer
     from perception.world.seeds import TRAIN_SEEDS
 
+    trainee_size = TRAINEE_SIZE if getattr(args, "trainee_size", None) is None else int(args.trainee_size)
+    if not 16 <= trainee_size <= 1024:
+        raise ValueError(f"--trainee-size must be in 16..1024, got {trainee_size}")
     load_before = os.getloadavg()[0]
     seeds = list(TRAIN_SEEDS[1:1 + args.seeds])
     t0 = time.perf_counter()
-    renderer = SceneRenderer(sizes=tuple(dict.fromkeys((84, TRAINEE_SIZE))))
+    renderer = SceneRenderer(sizes=tuple(dict.fromkeys((84, trainee_size))))
     init_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     renderer.render_disk(generate_scene(TRAIN_SEEDS[0]))      # warm-up: first context, shader set-up
@@ -61,7 +66,7 @@ def run(args: argparse.Namespace) -> dict:
     with tqdm(total=2, desc="bench world", unit="pass", leave=False) as bar:
         at84 = _time_scenes(renderer, seeds, 84)
         bar.update()
-        trainee = _time_scenes(renderer, seeds, TRAINEE_SIZE)
+        trainee = _time_scenes(renderer, seeds, trainee_size)
         bar.update()
     renderer.close()
     med = statistics.median
@@ -69,7 +74,7 @@ def run(args: argparse.Namespace) -> dict:
     return {
         "scene_s_84": med(at84["scene"]),
         "scene_s_trainee": med(trainee["scene"]),
-        "trainee_size": TRAINEE_SIZE,
+        "trainee_size": trainee_size,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
         "n_seeds": len(seeds),
         "n_views": n_views,
