@@ -329,6 +329,11 @@ class Vehicle:
     async def hold(self) -> None:
         await self._call("hold", self.action.hold())
 
+    async def sleep_vehicle_s(self, seconds: float) -> None:
+        """Wait until the vehicle's clock has advanced by ``seconds``."""
+        t_end = self.vehicle_time_s + seconds
+        await self._wait_until(lambda: self.vehicle_time_s >= t_end, seconds + 1.0, "sleep", TelemetryLost)
+
     async def return_to_launch(self, wait: bool = True) -> None:
         """Return home and land; with ``wait``, until the vehicle has disarmed."""
         await self._call("return_to_launch", self.action.return_to_launch())

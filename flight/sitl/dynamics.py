@@ -21,6 +21,13 @@ from dataclasses import dataclass
 FT_TO_M = 0.3048
 STICK_RATE_RAD_S = 0.75
 """Body rate asked for by a full stick deflection (F450 ``FlightControl.xml``: gain 0.75)."""
+_READ = ("position/lat-geod-deg", "position/long-gc-deg", "position/h-agl-ft",
+         "velocities/v-north-fps", "velocities/v-east-fps", "velocities/v-down-fps",
+         "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
+         "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec",
+         "gear/unit[0]/WOW", "gear/unit[1]/WOW", "gear/unit[2]/WOW")
+"""JSBSim properties read into a :class:`VehicleState`, in its order."""
+_WRITE = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm", "fcs/throttle-cmd-norm")
 _WGS84_A_M = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
@@ -125,6 +132,14 @@ class F450Dynamics:
         self._fdm = fdm
         self._get = fdm.get_property_value
         self._set = fdm.set_property_value
+        # Property nodes read and write ~5x faster than lookups by name (measured: 0.13 vs 0.75 µs).
+        pm = fdm.get_property_manager()
+        node = {name: pm.get_node(name, False) for name in _READ + _WRITE}
+        missing = [name for name, n in node.items() if n is None]
+        if missing:
+            raise RuntimeError(f"the F450 model lacks the properties {missing}")
+        self._readers = [node[name].get_double_value for name in _READ]
+        self._writers = [node[name].set_double_value for name in _WRITE]
         lat0 = math.radians(self.cfg.home_lat_deg)
         s2 = math.sin(lat0) ** 2
         r_n = _WGS84_A_M / math.sqrt(1.0 - _WGS84_E2 * s2)
@@ -142,10 +157,11 @@ class F450Dynamics:
 
     def set_sticks(self, roll: float, pitch: float, yaw: float, throttle: float) -> None:
         """Stick deflections in [-1, 1] (body-rate requests) and collective throttle in [0, 1]."""
-        self._set("fcs/aileron-cmd-norm", min(1.0, max(-1.0, roll)))
-        self._set("fcs/elevator-cmd-norm", min(1.0, max(-1.0, pitch)))
-        self._set("fcs/rudder-cmd-norm", min(1.0, max(-1.0, yaw)))
-        self._set("fcs/throttle-cmd-norm", min(1.0, max(0.0, throttle)))
+        w = self._writers
+        w[0](-1.0 if roll < -1.0 else 1.0 if roll > 1.0 else roll)
+        w[1](-1.0 if pitch < -1.0 else 1.0 if pitch > 1.0 else pitch)
+        w[2](-1.0 if yaw < -1.0 else 1.0 if yaw > 1.0 else yaw)
+        w[3](0.0 if throttle < 0.0 else 1.0 if throttle > 1.0 else throttle)
 
     def step(self) -> None:
         """Advance the physics by one ``dt_s``."""
@@ -169,29 +185,18 @@ class F450Dynamics:
             self._hold_down = on
 
     def state(self) -> VehicleState:
-        g = self._get
-        lat = g("position/lat-geod-deg")
-        lon = g("position/long-gc-deg")
-        h_m = g("position/h-agl-ft") * FT_TO_M - self._ground_h_m
-        on_ground = g("gear/unit[0]/WOW") > 0.5 or g("gear/unit[1]/WOW") > 0.5 or g("gear/unit[2]/WOW") > 0.5
+        (lat, lon, h_ft, vn, ve, vd, phi, theta, psi, p, q, r, wow0, wow1, wow2) = [f() for f in self._readers]
+        h_m = h_ft * FT_TO_M - self._ground_h_m
         return VehicleState(
             t_s=self.t_s,
             north_m=(lat - self.cfg.home_lat_deg) * self._m_per_deg_lat,
             east_m=(lon - self.cfg.home_lon_deg) * self._m_per_deg_lon,
             down_m=-h_m,
-            vn_mps=g("velocities/v-north-fps") * FT_TO_M,
-            ve_mps=g("velocities/v-east-fps") * FT_TO_M,
-            vd_mps=g("velocities/v-down-fps") * FT_TO_M,
-            roll_rad=g("attitude/phi-rad"),
-            pitch_rad=g("attitude/theta-rad"),
-            yaw_rad=g("attitude/psi-rad") % (2.0 * math.pi),
-            p_rad_s=g("velocities/p-rad_sec"),
-            q_rad_s=g("velocities/q-rad_sec"),
-            r_rad_s=g("velocities/r-rad_sec"),
-            lat_deg=lat,
-            lon_deg=lon,
-            alt_m=self.cfg.home_alt_m + h_m,
-            on_ground=on_ground,
+            vn_mps=vn * FT_TO_M, ve_mps=ve * FT_TO_M, vd_mps=vd * FT_TO_M,
+            roll_rad=phi, pitch_rad=theta, yaw_rad=psi % (2.0 * math.pi),
+            p_rad_s=p, q_rad_s=q, r_rad_s=r,
+            lat_deg=lat, lon_deg=lon, alt_m=self.cfg.home_alt_m + h_m,
+            on_ground=wow0 > 0.5 or wow1 > 0.5 or wow2 > 0.5,
         )
 
     def local_ned_m(self, lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:

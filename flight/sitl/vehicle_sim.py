@@ -301,3 +301,17 @@ class SitlVehicle:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def serve(cfg: SitlConfig, ready=None) -> None:
+    """Run a vehicle until the process is stopped; puts its bound UDP port on ``ready`` (a queue).
+
+    The target for a separate process (``multiprocessing``), as the benchmark uses it.
+    """
+    vehicle = SitlVehicle(cfg)
+    if ready is not None:
+        ready.put(vehicle.endpoint.local_port)
+    try:
+        vehicle.run()
+    finally:
+        vehicle.stop()

@@ -87,3 +87,63 @@ class RawPeer:
 
     def close(self) -> None:
         self.sock.close()
+
+
+class SitlProcess:
+    """``curiosity sitl`` in a subprocess (the real command line), on free ports.
+
+    ``mavsdk_port`` is where the client listens (``udpin://0.0.0.0:PORT``); ``vehicle_port`` is the
+    port the vehicle bound, read from its first output line.
+    """
+
+    def __init__(self, speed: float, log_path, params: dict | None = None) -> None:
+        import subprocess
+        import sys
+
+        self.mavsdk_port = free_udp_port()
+        args = [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main(sys.argv[1:]))",
+                "sitl", "--speed", str(speed), "--port", str(self.mavsdk_port), "--local-port", "0",
+                "--status-every", "0"]
+        for name, value in (params or {}).items():
+            args += ["--param", f"{name}={value}"]
+        self._log = open(log_path, "w")
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=self._log, text=True)
+        line = self.proc.stdout.readline()
+        if " on UDP :" not in line:
+            self.stop()
+            raise RuntimeError(f"curiosity sitl did not start: {line!r} (see {log_path})")
+        self.vehicle_port = int(line.split(" on UDP :")[1].split()[0])
+        self.url = f"udpin://0.0.0.0:{self.mavsdk_port}"
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5)
+            except Exception:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+        self.proc.stdout.close()
+        self._log.close()
+
+
+class LoopThread:
+    """An asyncio loop in a thread, so that module-scoped fixtures can hold async clients."""
+
+    def __init__(self) -> None:
+        import asyncio
+        import threading
+
+        self.loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self.loop.run_forever, name="test-asyncio", daemon=True)
+        self._thread.start()
+
+    def run(self, coro, timeout_s: float = 120.0):
+        import asyncio
+
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout_s)
+
+    def close(self) -> None:
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self._thread.join(timeout=5)
+        self.loop.close()
