@@ -154,6 +154,22 @@ def _grid_axes(disk: DiskConfig) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarr
     return tuple(camera_axes(grid_pose(disk, k, j))[:3] for k, j in all_grid_points(disk))
 
 
+def _gl_context():
+    """A small headless OpenGL context (MuJoCo draws into its own offscreen buffer)."""
+    backend = os.environ.get("MUJOCO_GL", "egl").lower()
+    try:
+        if backend == "egl":
+            from mujoco import egl
+            return egl.GLContext(64, 64)
+        if backend == "osmesa":
+            from mujoco import osmesa
+            return osmesa.GLContext(64, 64)
+    except Exception as exc:  # missing libEGL / Mesa: say what to install
+        raise RuntimeError(f"cannot open a headless OpenGL context with MUJOCO_GL={backend} ({exc}); install "
+                           "the Mesa EGL packages (bash scripts/system-deps.sh as root)") from exc
+    raise RuntimeError(f"SceneRenderer renders headless: set MUJOCO_GL=egl (or osmesa), not {backend!r}")
+
+
 class SceneRenderer:
     """Renders scenes from the disk (all views) or from any pose; build one, reuse it."""
 
@@ -165,8 +181,7 @@ class SceneRenderer:
         self.sizes = tuple(dict.fromkeys(int(s) for s in sizes))
         self.config = config
         self._buffer_wh = (1, 1)   # grows to the largest tile sheet asked for so far
-        from mujoco import egl
-        self._gl = egl.GLContext(64, 64)   # MuJoCo draws into its own offscreen buffer
+        self._gl = _gl_context()
         self._gl.make_current()
         self._current: _SceneGL | None = None
 

@@ -58,6 +58,7 @@ def test_unwritable_output_exits_2_and_leaves_nothing(tmp_path, capsys):
 
 
 def test_a_failed_write_leaves_the_old_output_untouched(tmp_path, monkeypatch):
+    """A full disk cannot be arranged here, so the final rename is made to fail (fault injection)."""
     from perception.world import export
     out = tmp_path / "views"
     out.mkdir()
