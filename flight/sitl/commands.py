@@ -47,6 +47,7 @@ class VehicleContext(Protocol):
     logic: object
     state: object
     scheduler: object
+    home_alt_m: float
 
     def goto_global(self, lat_deg: float, lon_deg: float, alt_amsl_m: float, yaw_rad: float | None) -> Answer: ...
 

@@ -50,12 +50,30 @@ def test_leg_reaches_target_and_faces_the_yaw(airborne):
 
 def test_geofence_denies_goto_and_altitude_limits(airborne):
     v = airborne
+    mode, target = v.logic.mode, v.shaper.target
     result, text = v.goto_global(v.home[0] + 0.01, v.home[1], v.home[2] + 30.0, None)  # 1.1 km north
     assert result is Result.DENIED and "fence" in text
     result, text = v.goto_global(v.home[0], v.home[1], v.home[2] + 500.0, None)
     assert result is Result.DENIED and "ceiling" in text
-    assert v.logic.mode is not Mode.GOTO or True  # denial changes nothing:
+    assert v.logic.mode is mode and v.shaper.target is target  # a denial changes nothing
     assert abs(v.state.up_m - 30.0) < 0.5
+
+
+def test_reposition_frames_relative_and_amsl(airborne):
+    from flight.sitl import commands
+
+    v = airborne
+    lat, lon = int(round(v.state.lat_deg * 1e7)), int(round(v.state.lon_deg * 1e7))
+    p = [-1.0, 1.0, 0.0, math.nan, math.nan, math.nan, math.nan]
+    result, _ = commands.handle_command(v, commands.CMD_DO_REPOSITION, p, frame=6, x=lat, y=lon, z=25.0)
+    assert result is Result.ACCEPTED and v.shaper.target.down_m == pytest.approx(-25.0)
+    result, _ = commands.handle_command(v, commands.CMD_DO_REPOSITION, p, frame=0, x=lat, y=lon,
+                                        z=v.home_alt_m + 30.0)
+    assert result is Result.ACCEPTED and v.shaper.target.down_m == pytest.approx(-30.0)
+    result, _ = commands.handle_command(v, commands.CMD_DO_REPOSITION, p, frame=1, x=lat, y=lon, z=1.0)
+    assert result is Result.DENIED  # MAV_FRAME_LOCAL_NED is not a reposition frame here
+    step_for(v, 5.0)
+    assert abs(v.state.up_m - 30.0) < 0.3
 
 
 def test_mode_refusals_in_flight(airborne):
