@@ -4,10 +4,12 @@ It plays the part of the paper's SSD (§Trainee): a network pre-trained elsewher
 fine-tuned in flight, one minibatch gradient step per training round. It is split in two so that
 the online part is cheap and its inputs can be cached (see :mod:`perception.trainee`):
 
-* **backbone** (frozen in flight): four convolutions, 84 px RGB → a ``feat_channels``-deep feature
-  map at stride 4 (21 × 21 cells); receptive field 47 px, wider than the biggest subject.
-* **head** (trained in flight): per cell, a linear layer (a 1×1 convolution) to ``head_hidden``
-  channels, ReLU, then a linear layer to five outputs: the objectness logit, the offset of the object's
+* **backbone** (frozen in flight): two stride-2 convolutions, then two depthwise-separable
+  residual blocks (dilation 1, 2): 84 px RGB → a ``feat_channels``-deep map at stride 4
+  (21 × 21 cells), receptive field 31 px.
+* **head** (trained in flight): a third depthwise-separable residual block (dilation 4; receptive
+  field 63 px: subjects span 15-84 px in the disk views), then per cell a linear layer to
+  ``head_hidden`` channels, ReLU, and a linear layer to five outputs: the objectness logit, the offset of the object's
   centre from the cell centre (cells), and the log of its width and height (in cells). This is
   CenterNet's formulation ("Objects as Points", Zhou et al., 2019) on one class.
 
@@ -43,10 +45,17 @@ class DetectorConfig:
     """Hidden channels of the head (trained online)."""
     top_k: int = 10
     """Detections kept per view after peak extraction (COCOeval counts up to 100)."""
+    nms_iou: float = 0.5
+    """Duplicate suppression: IoU above which a weaker peak's box is dropped (the usual 0.5)."""
+    nms_containment: float = 0.8
+    """Duplicate suppression: share of a weaker box's area inside a kept box above which it is dropped."""
 
     def __post_init__(self) -> None:
         if self.image_size < 16 or self.image_size % 4:
             raise ValueError(f"DetectorConfig.image_size must be a multiple of 4 and ≥ 16, got {self.image_size}")
+        if not (0.0 < self.nms_iou <= 1.0 and 0.0 < self.nms_containment <= 1.0):
+            raise ValueError(f"DetectorConfig.nms_iou and nms_containment must be in (0, 1], got "
+                             f"{self.nms_iou} and {self.nms_containment}")
         for name in ("stem_channels", "mid_channels", "feat_channels", "head_hidden", "top_k"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DetectorConfig.{name} must be at least 1, got {getattr(self, name)}")
@@ -62,8 +71,11 @@ class DetectorConfig:
         return self.image_size // self.stride
 
     def arch(self) -> dict:
-        """The fields a weights file must match."""
-        return asdict(self)
+        """The fields a weights file must match (decoding settings may differ)."""
+        d = asdict(self)
+        for key in ("top_k", "nms_iou", "nms_containment"):
+            d.pop(key)
+        return d
 
 
 class Backbone(nn.Module):
@@ -88,25 +100,38 @@ class Backbone(nn.Module):
 
 
 class Head(nn.Module):
-    """Per-cell features ``[B, L, C]`` (L = G·G cells, channels last) → ``[B, L, 5]``: objectness
-    logit, centre offset x, y (cells), log width, log height (cells). A 1×1 convolution is a linear
-    layer per cell; written as one, it runs as a plain matrix product (faster on CPU)."""
+    """Backbone features ``[B, C, G, G]`` → ``[B, L, 5]`` (L = G·G cells): objectness logit, centre
+    offset x, y (cells), log width, log height (cells). Trained online.
+
+    A depthwise-separable residual block (dilation 4: it widens the receptive field to 63 px and
+    sees the object's surroundings), then per cell a linear layer, ReLU and a linear layer (1×1
+    convolutions, run as matrix products on channels-last cells)."""
 
     def __init__(self, cfg: DetectorConfig):
         super().__init__()
-        self.hidden = nn.Linear(cfg.feat_channels, cfg.head_hidden)
+        c = cfg.feat_channels
+        self.ctx_dw = nn.Conv2d(c, c, 3, padding=4, dilation=4, groups=c)
+        self.ctx_pw = nn.Conv2d(c, c, 1)
+        self.hidden = nn.Linear(c, cfg.head_hidden)
         self.out = nn.Linear(cfg.head_hidden, 5)
         with torch.no_grad():
             self.out.bias[0] = -2.19  # CenterNet's prior: sigmoid ≈ 0.1
 
     def forward(self, feats: torch.Tensor) -> torch.Tensor:
-        return self.out(F.relu(self.hidden(feats)))
+        # channels-last throughout: the depthwise convolution is ~8x faster on CPU that way, and
+        # the per-cell view [B, L, C] of a channels-last map needs no copy
+        feats = feats.contiguous(memory_format=torch.channels_last)
+        ctx = to_cells(self.ctx_dw(feats).contiguous(memory_format=torch.channels_last))
+        c = self.ctx_pw.weight.shape[0]
+        x = F.relu(F.linear(ctx, self.ctx_pw.weight.view(c, c), self.ctx_pw.bias) + to_cells(feats))
+        return self.out(F.relu(self.hidden(x)))
 
 
 def to_cells(feature_map: torch.Tensor) -> torch.Tensor:
-    """Backbone output ``[B, C, G, G]`` → per-cell features ``[B, G·G, C]`` (contiguous)."""
+    """A feature map ``[B, C, G, G]`` → per-cell features ``[B, G·G, C]`` (a view when the map is
+    channels-last, else a copy)."""
     b, c = feature_map.shape[:2]
-    return feature_map.permute(0, 2, 3, 1).reshape(b, -1, c).contiguous()
+    return feature_map.permute(0, 2, 3, 1).reshape(b, -1, c)
 
 
 def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
@@ -132,17 +157,52 @@ def decode(out: torch.Tensor, cfg: DetectorConfig) -> tuple[torch.Tensor, torch.
     half_h = 0.5 * torch.exp(reg[..., 3].clamp(-4.0, 4.0))
     s = float(cfg.stride)
     boxes = torch.stack([(cx - half_w) * s, (cy - half_h) * s, (cx + half_w) * s, (cy + half_h) * s], dim=2)
-    return boxes.clamp(0.0, float(cfg.image_size)), scores
+    boxes = boxes.clamp(0.0, float(cfg.image_size))
+    return boxes, suppress_duplicates(boxes, scores, cfg.nms_iou, cfg.nms_containment)
 
 
-def make_targets(boxes_per_image: list[np.ndarray], cfg: DetectorConfig) -> tuple[torch.Tensor, ...]:
-    """Training targets for a batch: Gaussian heatmaps ``[B, L]`` and, per object, the batch
-    index, flat cell index and regression target ``[n, 4]`` (offset x, y; log w, log h in cells).
+def suppress_duplicates(boxes: torch.Tensor, scores: torch.Tensor, max_iou: float, max_containment: float) -> torch.Tensor:
+    """Greedy NMS over each view's peaks (sorted best first): a box whose IoU with a better kept
+    box exceeds ``max_iou``, or that lies inside one by more than ``max_containment`` of its own
+    area, gets score 0. A big subject often yields several heatmap peaks (a train's cars, a
+    plane's wings); without this they are confident false positives. Returns the new scores."""
+    x1, y1, x2, y2 = boxes.unbind(-1)
+    iw = (torch.minimum(x2[:, :, None], x2[:, None]) - torch.maximum(x1[:, :, None], x1[:, None])).clamp(min=0)
+    ih = (torch.minimum(y2[:, :, None], y2[:, None]) - torch.maximum(y1[:, :, None], y1[:, None])).clamp(min=0)
+    inter = iw * ih
+    area = (x2 - x1) * (y2 - y1)
+    iou = inter / (area[:, :, None] + area[:, None] - inter).clamp(min=1e-9)
+    inside = inter / area[:, None].clamp(min=1e-9)           # [b, i, j]: share of box j inside box i
+    dup = (iou > max_iou) | (inside > max_containment)
+    keep = scores > 0
+    for i in range(scores.shape[1]):
+        # box i, if still kept, suppresses every later box it duplicates
+        later = torch.arange(scores.shape[1]) > i
+        keep = keep & ~(keep[:, i:i + 1] & dup[:, i] & later)
+    return torch.where(keep, scores, torch.zeros_like(scores))
+
+
+REG_RADIUS = 1
+"""Box regression is trained on every cell within this many cells (Chebyshev) of an object's
+centre cell, not on the centre alone as in CenterNet: nine samples per labelled view instead of
+one, so that a single online round teaches size and offset much faster (and a peak one cell off
+still decodes a good box)."""
+
+
+def make_targets(boxes_per_image: list[np.ndarray], cfg: DetectorConfig,
+                 ignore_per_image: list[np.ndarray] | None = None,
+                 reg_radius: int = REG_RADIUS) -> tuple[torch.Tensor | None, ...]:
+    """Training targets for a batch: Gaussian heatmaps ``[B, L]``; per regression cell (see
+    ``REG_RADIUS``), the batch index, flat cell index and target ``[n, 4]`` (offset of the centre
+    from that cell x, y; log w, log h; in cells); the number of objects; and a
+    negative-loss weight ``[B, L]`` that is 0 on cells whose centre lies inside an ``ignore`` box
+    (None without ignore boxes): objects that are neither positives nor background.
     """
     g, s = cfg.grid, float(cfg.stride)
     heat = np.zeros((len(boxes_per_image), g, g), np.float32)
     ys, xs = np.mgrid[0:g, 0:g].astype(np.float32) + 0.5
     batch_idx, cell_idx, reg = [], [], []
+    n_obj = 0
     for i, boxes in enumerate(boxes_per_image):
         for x1, y1, x2, y2 in np.asarray(boxes, np.float64).reshape(-1, 4):
             w, h = (x2 - x1) / s, (y2 - y1) / s
@@ -152,26 +212,40 @@ def make_targets(boxes_per_image: list[np.ndarray], cfg: DetectorConfig) -> tupl
             ci, cj = min(int(cy), g - 1), min(int(cx), g - 1)
             bump[ci, cj] = 1.0
             np.maximum(heat[i], bump, out=heat[i])
-            batch_idx.append(i)
-            cell_idx.append(ci * g + cj)
-            reg.append([cx - (cj + 0.5), cy - (ci + 0.5), math.log(max(w, 1e-3)), math.log(max(h, 1e-3))])
+            n_obj += 1
+            lw, lh = math.log(max(w, 1e-3)), math.log(max(h, 1e-3))
+            for ri in range(max(0, ci - reg_radius), min(g, ci + reg_radius + 1)):
+                for rj in range(max(0, cj - reg_radius), min(g, cj + reg_radius + 1)):
+                    batch_idx.append(i)
+                    cell_idx.append(ri * g + rj)
+                    reg.append([cx - (rj + 0.5), cy - (ri + 0.5), lw, lh])
+    weight = None
+    if ignore_per_image is not None:
+        w = np.ones_like(heat)
+        for i, boxes in enumerate(ignore_per_image):
+            for x1, y1, x2, y2 in np.asarray(boxes, np.float64).reshape(-1, 4) / s:
+                w[i][(ys > y1) & (ys < y2) & (xs > x1) & (xs < x2)] = 0.0
+        weight = torch.from_numpy(w.reshape(len(w), -1))
     return (torch.from_numpy(heat.reshape(len(heat), -1)), torch.tensor(batch_idx, dtype=torch.long),
-            torch.tensor(cell_idx, dtype=torch.long), torch.tensor(reg, dtype=torch.float32).reshape(-1, 4))
+            torch.tensor(cell_idx, dtype=torch.long), torch.tensor(reg, dtype=torch.float32).reshape(-1, 4),
+            n_obj, weight)
 
 
 def detection_loss(out: torch.Tensor, targets: tuple[torch.Tensor, ...], reg_weight: float = 1.0) -> torch.Tensor:
-    """CenterNet's penalty-reduced focal loss on objectness plus L1 on offset/log-size at centres,
-    normalised by the number of objects (at least 1). ``out`` is the head's ``[B, L, 5]``."""
-    heat_t, batch_idx, cell_idx, reg_t = targets
+    """CenterNet's penalty-reduced focal loss on objectness, summed and divided by the number of
+    objects, plus the L1 loss on offset/log-size summed over the four terms and averaged over the
+    regression cells. ``out`` is the head's ``[B, L, 5]``."""
+    heat_t, batch_idx, cell_idx, reg_t, n_obj, ignore_w = targets
     logit = out[:, :, 0]
     p = torch.sigmoid(logit)
     pos = (heat_t >= 1.0).float()
     weight_pos = pos * (1 - p) ** 2
     weight_neg = (1 - pos) * (1 - heat_t) ** 4 * p ** 2
+    if ignore_w is not None:
+        weight_neg = weight_neg * ignore_w
     loss = -(weight_pos * F.logsigmoid(logit) + weight_neg * F.logsigmoid(-logit)).sum()
-    n = max(len(cell_idx), 1)
-    loss = loss / n
+    loss = loss / max(n_obj, 1)
     if len(cell_idx):
         reg = out[batch_idx, cell_idx, 1:]
-        loss = loss + reg_weight * F.l1_loss(reg, reg_t, reduction="sum") / n
+        loss = loss + reg_weight * F.l1_loss(reg, reg_t, reduction="sum") / len(cell_idx)
     return loss

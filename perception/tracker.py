@@ -30,10 +30,13 @@ class TrackerConfig:
     """Parameters of the template tracker. The paper gives none for CFNet; all values are ours,
     chosen on validation scenes (docs/BENCHMARKS.md, ``track_*``)."""
 
-    min_confidence: float = 0.6
-    """Give-up threshold on the correlation peak (TM_CCOEFF_NORMED, -1..1)."""
-    context: float = 0.25
-    """Template margin around the box on each side, as a fraction of the box's side."""
+    min_confidence: float = 0.45
+    """Give-up threshold on the correlation peak (TM_CCOEFF_NORMED, -1..1). On 6 validation scenes
+    (seeds 10000-10005), one orbital step: 0.3 kept 92 % but 7 % on the wrong thing; 0.45 keeps
+    81 % with 4 % wrong and 15 % given up; 0.6 gives up on 73 %."""
+    context: float = 0.0
+    """Template margin around the box on each side, as a fraction of the box's side (0.25 was
+    worse on the same trials: the ground around the subject changes from view to view)."""
     min_template_px: int = 8
     """Smallest template side in pixels; smaller boxes take more context."""
     search_margin: float = 0.75

@@ -28,8 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from perception.detector import (Backbone, DetectorConfig, Head, decode, detection_loss, frames_to_tensor,
-                                 make_targets, to_cells)
+from perception.detector import Backbone, DetectorConfig, Head, decode, detection_loss, frames_to_tensor, make_targets
 from perception.metrics import average_precision_flat
 from perception.weights import BASE_WEIGHTS, load_weights
 
@@ -85,7 +84,7 @@ class ViewCache:
     """
 
     features: torch.Tensor
-    """float32 ``[V, G·G, C]``: per-cell features, channels last."""
+    """float32 ``[V, C, G, G]`` (channels-last in memory): the frozen backbone's output."""
     backbone_key: int
     """Identity of the backbone that made it (a cache from another trainee is refused)."""
 
@@ -166,7 +165,8 @@ class Trainee:
     # ------------------------------------------------------------------------------ features
     def _features(self, frames: np.ndarray) -> torch.Tensor:
         with torch.no_grad():
-            return torch.cat([to_cells(self.backbone(frames_to_tensor(frames[i:i + 1]))) for i in range(len(frames))])
+            feats = torch.cat([self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))])
+            return feats.contiguous(memory_format=torch.channels_last)
 
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
         """Backbone features of ``frames`` uint8 ``[V, N, N, 3]``, once per scene."""

@@ -95,3 +95,25 @@ def test_box_iou():
     a = np.array([[0, 0, 10, 10], [0, 0, 10, 10], [0, 0, 0, 0]], float)
     b = np.array([[5, 0, 15, 10], [20, 20, 30, 30], [0, 0, 0, 0]], float)
     np.testing.assert_allclose(box_iou(a, b), [50 / 150, 0.0, 0.0])
+
+
+def test_ap_matches_cocoeval_on_real_detector_outputs(scene):
+    """The shipped base model and the same model after a few rounds, on a rendered scene."""
+    from perception.trainee import Trainee
+    t = Trainee()
+    cache = t.prepare_views(scene.rgb)
+    rng = np.random.default_rng(3)
+    cases = 0
+    for rounds in (0, 5, 20):
+        while t.rounds < rounds:
+            v = int(rng.choice(np.flatnonzero(scene.visible)))
+            t.train_round_cached(cache, v, scene.box[v])
+        for n_views in (180, 30, 30):
+            views = np.sort(rng.choice(180, n_views, replace=False)) if n_views < 180 else np.arange(180)
+            dets = t.detect_cached(cache, views)
+            gt = scene.box[views]
+            ours = t.average_precision_cached(cache, views, gt)
+            assert ours == pytest.approx(coco_ap50([d[0] for d in dets], [d[1] for d in dets], gt), abs=1e-6)
+            assert ours == average_precision([d[0] for d in dets], [d[1] for d in dets], gt)
+            cases += 1
+    assert cases == 9

@@ -1,0 +1,132 @@
+"""Trainee benchmark: how fast it learns, how fast it runs, how well it tracks (issue #3).
+
+Over ``--scenes`` held-out scenes (default 20, the first of EVAL_SEEDS; ``--split val`` for
+tuning) with the shipped base model:
+
+* ``p0_median``: AP of the base model over all 180 views;
+* ``rounds_to_085_median``: rounds of the oracle schedule (see perception/study.py) until AP over
+  all views ≥ 0.85, checked every 10 rounds, up to ``--max-rounds`` (inf if never; the share that
+  got there is ``rounds_to_085_reached``);
+* ``diversity_gain``: median AP gain after 50 rounds spread over 10 views over the median gain
+  after 50 rounds on one view; ``diversity_diff``: median per-scene difference of the two gains;
+* ``confusor_in_view``: share of views in which at least one confusor is visible;
+* ``t_train_ms`` (a round from a frame) and ``t_train_cached_ms``; ``eval30_ms``/``eval180_ms``: AP
+  over 30/180 views on the cached path (head, decoding and AP; what an environment step pays),
+  ``*_full_ms`` the same from frames (backbone included), ``eval180_loop_ms`` the baseline that
+  detects view by view from frames and then scores, and ``eval180_loop_ratio`` = loop / full;
+* ``track_stay``/``track_orbit``/``track_radial``: tracking survival after one move (and
+  ``*_lost``, ``*_wrong``: gave up, or kept a box that misses the subject).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from perception import study
+from perception.metrics import average_precision
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenes", type=int, default=20, help="held-out scenes (default 20)")
+    parser.add_argument("--split", choices=("eval", "val"), default="eval",
+                        help="seed split: eval (reported figures) or val (tuning); default eval")
+    parser.add_argument("--max-rounds", type=int, default=400, help="oracle rounds cap (default 400)")
+    parser.add_argument("--repeats", type=int, default=30, help="timing repeats (default 30)")
+    parser.add_argument("--weights", default=None, help="base weights file (default: the shipped one)")
+    parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's)")
+
+
+def _median_ms(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
+def timings(trainee, scene: study.SceneData, repeats: int) -> dict:
+    """Median times of a training round and of AP over 30 and 180 views (plain, cached, loop)."""
+    cache = trainee.prepare_views(scene.rgb)
+    vis = np.flatnonzero(scene.visible)
+    rng = np.random.default_rng(0)
+    trainee.reset()
+    v = iter(np.resize(vis, 10 * repeats + 10))
+    t_train = _median_ms(lambda: (lambda i: trainee.train_round(scene.rgb[i], scene.box[i]))(next(v)), repeats)
+    t_train_c = _median_ms(lambda: (lambda i: trainee.train_round_cached(cache, i, scene.box[i]))(next(v)), repeats)
+    v30 = np.sort(rng.choice(len(scene.box), 30, replace=False))
+    if not scene.visible[v30].any():
+        v30[0] = vis[0]
+    allv = np.arange(len(scene.box))
+    out = {"t_train_ms": t_train, "t_train_cached_ms": t_train_c,
+           "eval30_ms": _median_ms(lambda: trainee.average_precision_cached(cache, v30, scene.box[v30]), repeats),
+           "eval30_full_ms": _median_ms(lambda: trainee.average_precision(scene.rgb[v30], scene.box[v30]), repeats),
+           "eval180_ms": _median_ms(lambda: trainee.average_precision_cached(cache, allv, scene.box), repeats)}
+    few = max(3, repeats // 5)
+    out["eval180_full_ms"] = _median_ms(lambda: trainee.average_precision(scene.rgb, scene.box), few)
+
+    def loop() -> float:
+        dets = [trainee.detect(frame) for frame in scene.rgb]
+        return average_precision([d[0] for d in dets], [d[1] for d in dets], scene.box)
+    out["eval180_loop_ms"] = _median_ms(loop, few)
+    out["eval180_loop_ratio"] = out["eval180_loop_ms"] / out["eval180_full_ms"]
+    # the loop's per-view head batches may differ from the batched head in the last bit only
+    out["eval180_loop_ap_diff"] = abs(loop() - trainee.average_precision_cached(cache, allv, scene.box))
+    trainee.reset()
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    import dataclasses
+
+    from perception.trainee import Trainee, TraineeConfig
+    if args.scenes < 1 or args.max_rounds < 50 or args.repeats < 1:
+        raise ValueError("need --scenes ≥ 1, --max-rounds ≥ 50, --repeats ≥ 1")
+    cfg = TraineeConfig()
+    if args.weights:
+        cfg = dataclasses.replace(cfg, weights_path=str(args.weights))
+    if args.lr is not None:
+        cfg = dataclasses.replace(cfg, lr=args.lr)
+    trainee = Trainee(cfg)
+    seeds = study.split_seeds(args.split)[:args.scenes]
+    every = 10
+    p0, r085, gain10, gain1, conf = [], [], [], [], []
+    track = {m: np.zeros(3, int) for m in study.MOVES}
+    times = None
+    for scene in study.load_scenes(seeds):
+        cache = trainee.prepare_views(scene.rgb)
+        curve = study.ap_curve(trainee, cache, scene, study.oracle_schedule(scene, args.max_rounds, 0), every)
+        p0.append(curve[0])
+        r085.append(study.rounds_to(curve, every, 0.85))
+        spread = study.ap_curve(trainee, cache, scene, study.spread_schedule(scene, 10, 50, 0), 50)
+        one = study.ap_curve(trainee, cache, scene, study.one_view_schedule(scene, 50), 50)
+        gain10.append(spread[-1] - spread[0])
+        gain1.append(one[-1] - one[0])
+        conf.append(study.confusor_share(scene))
+        for move, counts in study.tracking_trials(scene).items():
+            track[move] += counts
+        if times is None:
+            times = timings(trainee, scene, args.repeats)
+    gain10, gain1 = np.asarray(gain10), np.asarray(gain1)
+    figures = {
+        "scenes": len(p0), "split": args.split,
+        "p0_median": float(np.median(p0)),
+        "rounds_to_085_median": float(np.median(r085)),
+        "rounds_to_085_reached": float(np.mean(np.isfinite(r085))),
+        "gain_10views_median": float(np.median(gain10)),
+        "gain_1view_median": float(np.median(gain1)),
+        "diversity_gain": float(np.median(gain10) / np.median(gain1)) if np.median(gain1) > 0 else float("inf"),
+        "diversity_diff": float(np.median(gain10 - gain1)),
+        "ap_after_50_1view_min": float(np.min(np.asarray(p0) + gain1)),
+        "confusor_in_view": float(np.mean(conf)),
+    }
+    figures.update(times)
+    for move, (ok, lost, wrong) in track.items():
+        n = max(ok + lost + wrong, 1)
+        figures[f"track_{move}"] = ok / n
+        figures[f"track_{move}_lost"] = lost / n
+        figures[f"track_{move}_wrong"] = wrong / n
+    return figures
