@@ -5,15 +5,15 @@ cube or capsule class): general visual features, no idea what to detect. Ours is
 generated scenes from ``PRETRAIN_SEEDS`` only (never an evaluation, validation or RL-training
 seed) with this choice of targets:
 
-* **positives: the obstructions** (8 types, none of them a subject type), boxed from the
-  renderer's instance masks (at least ``truth.min_visible_px`` pixels);
-* **the subject and the confusors: ignored** (no loss on cells inside their boxes) in most
-  scenes: the model is neither taught that subject types are objects nor that they are
-  background, as COCO never showed SSD a cube; **positives in a fraction**
-  ``subject_positive_frac`` of the scenes, so that the base model has seen objects like the
-  subject now and then (COCO has balls and cars) and P_0 is not nil. A trial with every
-  subject-type object as a positive gave AP ≈ 0.7 before any online training (issue #3):
-  nothing left to learn.
+* **positives: every object**: the obstructions (8 types, none a subject type), the subject and
+  the confusors, boxed from the renderer's instance masks (at least ``truth.min_visible_px``
+  pixels; smaller slivers are ignored, no loss on their cells). The base model is a generic
+  object detector: it boxes the subject well, and just as eagerly the 20-25 obstructions and
+  the two confusors, so it does not know *which* object is the subject and P_0 is low (median
+  0.12 on 20 validation scenes). ``subject_positive_frac`` < 1 ignores the subject-type objects in
+  the other scenes instead: at 0.3 the base model hardly ever ranked the subject (P_0 ≈ 0.002 on
+  6 validation scenes), which leaves the agent no early reward. Subject types alone as positives
+  gave AP ≈ 0.7 before any online training (issue #3): nothing left to learn.
 * an **auxiliary colour target**: a linear layer (dropped after pre-training) regresses each
   cell's mean RGB from the features, so the frozen features keep hue, the only cue that tells the
   subject from its confusors.
@@ -55,7 +55,8 @@ class PretrainConfig:
     """Peak learning rate (Adam)."""
     weight_decay: float = 1e-4
     subject_positive_frac: float = 1.0
-    """Share of scenes whose subject and confusors are positives (elsewhere ignored): sets P_0."""
+    """Share of scenes whose subject and confusors are positives (elsewhere ignored); 1 = every
+    object is a positive (see the module docstring for what lower values gave)."""
     colour_weight: float = 1.0
     """Weight of the auxiliary per-cell colour regression (keeps hue in the frozen features)."""
     checkpoint_every: int = 250
@@ -79,7 +80,7 @@ class PretrainConfig:
 
 
 def pretrain_seeds(n: int) -> list[int]:
-    from perception.world.seeds import PRETRAIN_SEEDS
+    from perception.world import PRETRAIN_SEEDS
     if n > len(PRETRAIN_SEEDS):
         raise ValueError(f"only {len(PRETRAIN_SEEDS)} pretraining seeds exist, asked for {n}")
     return list(PRETRAIN_SEEDS[:n])
@@ -131,8 +132,7 @@ def build_dataset(cfg: PretrainConfig, work_dir: Path, progress: bool = True) ->
     for seed in tqdm(pretrain_seeds(cfg.n_scenes), desc="render pretraining scenes", disable=not progress):
         path = scene_dir / f"{seed}_{cfg.views_per_scene}_v2.npz"
         if not path.is_file():
-            from perception.world.generate import generate_scene
-            from perception.world.render import SceneRenderer
+            from perception.world import SceneRenderer, generate_scene
             renderer = renderer or SceneRenderer(sizes=(DetectorConfig().image_size,))
             views = renderer.render_disk(generate_scene(seed))[DetectorConfig().image_size]
             ex = scene_examples(views, np.random.default_rng([cfg.seed, seed]), cfg.views_per_scene)
@@ -188,8 +188,12 @@ def _batch(data, idx: np.ndarray, flip: np.ndarray, size: int):
 
 
 def pretrain(cfg: PretrainConfig = PretrainConfig(), out: Path | str = BASE_WEIGHTS,
-             work_dir: Path | str | None = None, fresh: bool = False, progress: bool = True) -> dict:
-    """Pre-train the detector and write the base weights to ``out``. Returns a summary dict."""
+             work_dir: Path | str | None = None, fresh: bool = False, progress: bool = True,
+             stop_after_steps: int | None = None) -> dict:
+    """Pre-train the detector and write the base weights to ``out``. Returns a summary dict.
+
+    ``stop_after_steps`` checkpoints and returns at that step without writing weights (a rerun
+    resumes there): for time-boxed sessions and the resume test."""
     from tqdm import tqdm
     work_dir = Path(work_dir) if work_dir else Path.home() / ".cache" / "curiosity" / "pretrain"
     ckpt_path = work_dir / "checkpoint.pt"
@@ -236,10 +240,14 @@ def pretrain(cfg: PretrainConfig = PretrainConfig(), out: Path | str = BASE_WEIG
         if step % 20 == 0:
             recent = np.mean(losses[-100:], axis=0)
             bar.set_postfix(det=f"{recent[0]:.3f}", colour=f"{recent[1]:.3f}")
-        if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+        stopping = stop_after_steps is not None and step >= stop_after_steps
+        if step % cfg.checkpoint_every == 0 or step == cfg.steps or stopping:
             _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                           "rng": rng.bit_generator.state, "step": step, "losses": losses,
                           "config": dataclasses.asdict(cfg)}, ckpt_path, torch.save)
+        if stopping:
+            bar.close()
+            return {"out": None, "steps": step, "images": int(len(data["rgb"])), "stopped": True}
     bar.close()
     recent = np.mean(losses[-200:], axis=0) if losses else (float("nan"), float("nan"))
     meta = {"split": "pretrain", "seeds": f"PRETRAIN_SEEDS[:{cfg.n_scenes}]", "config": dataclasses.asdict(cfg),

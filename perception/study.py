@@ -58,8 +58,7 @@ def load_scenes(seeds: Sequence[int], size: int = 84, progress: bool = True) -> 
     """Generate and render each seed's scene (one renderer for all), with a progress bar."""
     from tqdm import tqdm
 
-    from perception.world.generate import generate_scene
-    from perception.world.render import SceneRenderer
+    from perception.world import SceneRenderer, generate_scene
     with SceneRenderer(sizes=(size,)) as renderer:
         for seed in tqdm(list(seeds), desc="scenes", disable=not progress, leave=False):
             scene = generate_scene(int(seed))
@@ -153,8 +152,7 @@ def plot_curves(scenes_per_type: int, n_rounds: int, split: str, out_dir, eval_e
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from perception.world.generate import generate_scene
-    from perception.world.shapes import SUBJECT_TYPES
+    from perception.world import SUBJECT_TYPES, generate_scene
     chosen: dict[str, list[int]] = {t: [] for t in SUBJECT_TYPES}
     for s in split_seeds(split):
         kind = generate_scene(int(s)).subject.type

@@ -41,9 +41,10 @@ class TraineeConfig:
     """Detector architecture; must match the weights file."""
     weights_path: str | None = None
     """Base model to load; None = the shipped ``perception/weights/base.pt`` (the paper's pre-trained SSD)."""
-    lr: float = 2e-3
-    """Online learning rate of the head (Adam). Ours: set so that the oracle schedule needs 50-300
-    rounds to reach AP 0.85 and 50 rounds on one view do not collapse AP (docs/BENCHMARKS.md)."""
+    lr: float = 3e-3
+    """Online learning rate of the head (Adam). Ours, chosen on 20 validation scenes (seeds
+    10000-10019): 3e-3 needs a median 90 oracle rounds to AP 0.85 (6e-3: 60, too close to the
+    "trivial" bound of 50) and 50 rounds on one view never collapse AP (docs/BENCHMARKS.md)."""
     replay_size: int = 3
     """Earlier labelled views added to each round's minibatch (ours; the paper trains on one view)."""
     replay_capacity: int = 64

@@ -44,6 +44,7 @@ def save_weights(path: str | Path, arch: dict, backbone: dict, head: dict, meta:
             torch.save(payload, f)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a weights file is package data
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -28,8 +28,7 @@ def test_tracking_follows_the_box_on_a_stay(scene):
 
 
 def test_tracking_is_lost_when_the_subject_leaves_the_view(scene):
-    from perception.world.generate import generate_scene
-    from perception.world.render import SceneRenderer
+    from perception.world import SceneRenderer, generate_scene
     world = generate_scene(SCENE_SEED)
     pose = grid_pose(world.disk, 5, 0)
     away = CameraPose(pose.east_m, pose.north_m, pose.up_m, (pose.yaw_deg + 90.0) % 360.0, pose.pitch_down_deg)

@@ -90,4 +90,7 @@ def test_shipped_base_model_loads_by_default_and_is_small():
     t = Trainee()
     assert t.meta["source"] == str(BASE_WEIGHTS)
     assert t.meta.get("split") == "pretrain"  # made from pretraining seeds only
-    assert dataclasses.asdict(t.cfg.detector) == t.cfg.detector.arch()
+    assert t.meta["seeds"].startswith("PRETRAIN_SEEDS[")
+    # decoding settings are not part of the architecture: changing them keeps the file usable
+    t2 = Trainee(dataclasses.replace(TraineeConfig(), detector=dataclasses.replace(DetectorConfig(), top_k=20)))
+    assert all(torch.equal(a, b) for a, b in zip(t.head_state(), t2.head_state()))
