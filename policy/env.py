@@ -26,6 +26,9 @@ After every action the tracker is updated on the new view (Algorithm 1, last lin
 up the box is gone. Episodes start at α = 0, r = r_max, not tracking, with the trainee reset to its
 base model.
 
+Training-mode reward views are drawn again until at least one shows the subject (AP is
+undefined otherwise).
+
 **Time** ``t_i`` per :mod:`flight.timing`; ``info["t_elapsed"]`` accumulates it.
 
 **Reward** per :mod:`policy.reward`: ``R_T = w_p·R_l + (1 − w_p)·(w_n·R_behave + (1 − w_n)·R_time)``
@@ -54,6 +57,7 @@ from gymnasium import spaces
 from flight.geometry import DiskConfig
 from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, PLATFORMS, REQUEST, RIGHT, STAY,
                            TimingConfig, step_time_s)
+from perception.metrics import average_precision
 from perception.tracker import Tracker, TrackerConfig
 from perception.trainee import Trainee, TraineeConfig
 from policy.reward import RewardConfig, step_reward
@@ -167,8 +171,13 @@ class CuriosityEnv(gym.Env):
         self.profile_s["scene"] += time.perf_counter() - t0
 
         n_views = self.cfg.disk.n_views
+        if not self.views.visible.any():
+            raise ValueError(f"scene {scene_seed}: the subject is visible from no grid point, AP is undefined")
         if self.cfg.mode == "train":
-            self.reward_views = np.sort(self.np_random.choice(n_views, self.cfg.n_reward_views, replace=False))
+            while True:   # AP needs at least one view with the subject in it
+                self.reward_views = np.sort(self.np_random.choice(n_views, self.cfg.n_reward_views, replace=False))
+                if self.views.visible[self.reward_views].any():
+                    break
         else:
             self.reward_views = np.arange(n_views)
         self.trainee.reset(seed=int(self.np_random.integers(2**31)))
@@ -176,7 +185,8 @@ class CuriosityEnv(gym.Env):
         self.k, self.j = self.cfg.disk.n_orbits - 1, 0
         self.track_box = None
         self.steps, self.clicks, self.t_elapsed = 0, 0, 0.0
-        self.p0 = self.ap = self._ap()
+        self._reward_set = set(self.reward_views.tolist())
+        self.p0 = self.ap = self._score()
         self.scene_seed = scene_seed
         info = {"ap": self.ap, "p0": self.p0, "t_elapsed": 0.0, "clicks": 0, "tracking": False,
                 "scene_seed": scene_seed, "orbit": self.k, "angle": self.j}
@@ -186,11 +196,29 @@ class CuriosityEnv(gym.Env):
     def view_index(self) -> int:
         return self.k * self.cfg.disk.n_angles + self.j
 
-    def _ap(self) -> float:
+    def _score(self) -> float:
+        """AP over the reward views under the current weights, and the detections that came with it.
+
+        One head pass scores the reward views and the current view together; the detections are
+        kept until the next training round changes the weights (a step without a round cannot
+        change AP or detections, so nothing is recomputed then)."""
         t0 = time.perf_counter()
-        ap = self.trainee.average_precision_cached(self.cache, self.reward_views, self.views.box[self.reward_views])
+        views = self.reward_views if self.view_index in self._reward_set else \
+            np.append(self.reward_views, self.view_index)
+        dets = self.trainee.detect_cached(self.cache, views)
+        self._dets = dict(zip(views.tolist(), dets))
+        n = len(self.reward_views)
+        ap = average_precision([d[0] for d in dets[:n]], [d[1] for d in dets[:n]],
+                               self.views.box[self.reward_views])
         self.profile_s["trainee_ap"] += time.perf_counter() - t0
         return float(ap)
+
+    def _detections(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.view_index not in self._dets:
+            t0 = time.perf_counter()
+            (self._dets[self.view_index],) = self.trainee.detect_cached(self.cache, [self.view_index])
+            self.profile_s["trainee_detect"] += time.perf_counter() - t0
+        return self._dets[self.view_index]
 
     def _train(self, box) -> None:
         t0 = time.perf_counter()
@@ -235,7 +263,7 @@ class CuriosityEnv(gym.Env):
                           trained=trained, annotated=annotated)
         ap_prev = self.ap
         if trained:                            # the weights changed only if a round ran
-            self.ap = self._ap()
+            self.ap = self._score()
         self.steps += 1
         self.t_elapsed += t_i
         terms = step_reward(self.cfg.reward, action=action, ap=self.ap, ap_prev=ap_prev, p0=self.p0, t_i_s=t_i)
@@ -258,14 +286,12 @@ class CuriosityEnv(gym.Env):
         return out
 
     def _obs(self) -> dict:
+        boxes, scores = self._detections()
         t0 = time.perf_counter()
-        (boxes, scores), = self.trainee.detect_cached(self.cache, [self.view_index])
-        t1 = time.perf_counter()
         draw_state(self.views.rgb[self.view_index], self.track_box, boxes, scores, out=self._state)
         disk = self.cfg.disk
         position = position_vector(disk.alpha_deg(self.j), disk.radius_m(self.k), disk.r_max_m)
-        self.profile_s["trainee_detect"] += t1 - t0
-        self.profile_s["state"] += time.perf_counter() - t1
+        self.profile_s["state"] += time.perf_counter() - t0
         return {"view": self._state.copy(), "position": position}
 
     def render(self):
