@@ -5,8 +5,12 @@ observation), so they can fly the same daemon.
 * :class:`HeuristicPolicy`: ask when not tracking; while tracking, stay and train until the
   detector is confident on the tracked box (or ``max_stays`` rounds), then move on, training during
   transit; mostly orbital steps, with a radial step every ``orbit_steps`` moves so that the trainee
-  sees the subject from every orbit. A request that leaves it not tracking (nothing to annotate, or
-  the tracker gave up at once) is followed by a move, not by another request.
+  sees the subject from every orbit. Every ``refresh_moves`` moves it asks again even while
+  tracking: a tracker that drifted onto a confusor or the ground goes on "tracking" with
+  confidence, and the rounds it feeds teach the detector the wrong thing (without the refresh,
+  AP fell from 0.22 to 0 within two minutes on a validation scene). A request that leaves it not
+  tracking (nothing to annotate, or the tracker gave up at once) is followed by a move, not by
+  another request.
 """
 from __future__ import annotations
 
@@ -34,10 +38,18 @@ class RandomPolicy:
 class HeuristicConfig:
     confident: float = 0.6
     """Move on once the best detection overlapping the tracked box has this confidence."""
-    max_stays: int = 4
+    max_stays: int = 3
     """... or after this many training rounds at one grid point."""
     orbit_steps: int = 4
     """A radial step after this many orbital steps."""
+    refresh_moves: int = 2
+    """Ask again after this many moves since the last box, even while tracking.
+
+    ``refresh_moves`` and ``max_stays`` were chosen on validation scenes VAL_SEEDS[:3] (platform A,
+    90 s episodes; ``scripts/tune_heuristic.py``). Mean AP gain at 60 s / 90 s and clicks in 90 s:
+    (1, 1) 0.27 / 0.32 / 19; (1, 3) 0.33 / 0.32 / 18; (2, 1) 0.22 / 0.30 / 13; (2, 3) 0.30 / 0.30 / 12;
+    (4, 1) 0.17 / 0.29 / 11; (4, 3) 0.27 / 0.35 / 9. (2, 3) keeps most of the first minute's gain for
+    two thirds of the clicks of (1, 3); three scenes are few, so read these as a coarse choice."""
 
 
 class HeuristicPolicy:
@@ -49,11 +61,13 @@ class HeuristicPolicy:
         self.last = None
         self.stays = 0
         self.moves = 0
+        self.since_click = 0
         self.inward = True
 
     def _move(self, position: np.ndarray) -> int:
         self.stays = 0
         self.moves += 1
+        self.since_click += 1
         if self.moves % (self.cfg.orbit_steps + 1):
             return LEFT
         r_frac = float(position[1])
@@ -68,6 +82,8 @@ class HeuristicPolicy:
         tracked = view[..., 3] > 0
         if not tracked.any():
             action = self._move(position) if self.last == REQUEST else REQUEST
+        elif self.since_click >= self.cfg.refresh_moves and self.last != REQUEST:
+            action = REQUEST
         else:
             confidence = float(view[..., 4][tracked].max()) / 255.0
             if confidence < self.cfg.confident and self.stays < self.cfg.max_stays:
@@ -75,15 +91,18 @@ class HeuristicPolicy:
                 action = STAY
             else:
                 action = self._move(position)
+        if action == REQUEST:
+            self.since_click = 0
+            self.stays = 0
         self.last = action
         return action
 
 
-def make_policy(spec: str, seed: int = 0):
+def make_policy(spec: str, seed: int = 0, **heuristic):
     """``random`` or ``heuristic``; agent checkpoints come with the curiosity agent."""
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "heuristic":
-        return HeuristicPolicy()
+        return HeuristicPolicy(HeuristicConfig(**heuristic))
     raise ValueError(f"unknown policy {spec!r}: use 'random' or 'heuristic' "
                      "(a trained agent's checkpoint path needs the curiosity agent, not built yet)")

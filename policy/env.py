@@ -91,7 +91,8 @@ class EnvConfig:
     n_train_scenes: int = 2000
     """Training episodes draw their scene from this many training seeds (policy.scenes)."""
     eval_seeds: tuple[int, ...] | None = None
-    """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50."""
+    """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50
+    evaluation seeds. Validation seeds are accepted too (for tuning; never tune on evaluation)."""
     memory_scenes: int = 16
     """Rendered scenes kept in memory (policy.scenes)."""
     disk: DiskConfig = field(default_factory=DiskConfig)
@@ -147,9 +148,10 @@ class CuriosityEnv(gym.Env):
         from perception.world import seeds as world_seeds
         if self.cfg.eval_seeds is None:
             return tuple(int(s) for s in world_seeds.EVAL_SEEDS[:50])
-        for s in self.cfg.eval_seeds:
-            if int(s) not in world_seeds.EVAL_SEEDS:
-                raise ValueError(f"scene seed {s} is not an evaluation seed ({world_seeds.EVAL_SEEDS})")
+        for s in self.cfg.eval_seeds:   # validation seeds serve for tuning, evaluation seeds for results
+            if int(s) not in world_seeds.EVAL_SEEDS and int(s) not in world_seeds.VAL_SEEDS:
+                raise ValueError(f"scene seed {s} is not an evaluation seed ({world_seeds.EVAL_SEEDS}) "
+                                 f"nor a validation seed ({world_seeds.VAL_SEEDS})")
         return tuple(int(s) for s in self.cfg.eval_seeds)
 
     # -- episode ---------------------------------------------------------------------------------

@@ -1,0 +1,36 @@
+"""The baselines see only the observation; the heuristic's rules on hand-made observations."""
+import numpy as np
+
+from flight.timing import FORWARD, LEFT, REQUEST, STAY
+from policy.baselines import HeuristicConfig, HeuristicPolicy, RandomPolicy, make_policy
+
+
+def obs(tracked=False, conf=0.0, r_frac=1.0):
+    view = np.zeros((84, 84, 5), np.uint8)
+    if tracked:
+        view[30:50, 30:50, 3] = 255
+        view[32:48, 32:48, 4] = int(255 * conf)
+    return {"view": view, "position": np.array([0.0, r_frac], np.float32)}
+
+
+def test_random_is_uniform_and_seeded():
+    a = [RandomPolicy(3)(obs()) for _ in range(1)]
+    p, q = RandomPolicy(3), RandomPolicy(3)
+    seq = [p(obs()) for _ in range(600)]
+    assert seq == [q(obs()) for _ in range(600)] and a[0] == seq[0]
+    counts = np.bincount(seq, minlength=6)
+    assert counts.min() > 60
+
+
+def test_heuristic_rules():
+    h = HeuristicPolicy(HeuristicConfig(confident=0.6, max_stays=2, orbit_steps=2, refresh_moves=2))
+    assert h(obs()) == REQUEST                      # not tracking: ask
+    assert h(obs()) == LEFT                         # the ask gave nothing to track: move, don't ask again
+    assert h(obs()) == REQUEST
+    assert h(obs(True, 0.1)) == STAY                # tracking, not confident: train here
+    assert h(obs(True, 0.1)) == STAY
+    assert h(obs(True, 0.1)) == LEFT                # max_stays reached: move on (training in transit)
+    assert h(obs(True, 0.9, r_frac=0.83)) == FORWARD  # confident: move; every third move is radial, inward
+    assert h(obs(True, 0.9, r_frac=0.83)) == REQUEST  # refresh_moves since the last box: ask again
+    assert h(obs(True, 0.1, r_frac=0.17)) == STAY
+    assert make_policy("heuristic", refresh_moves=5).cfg.refresh_moves == 5
