@@ -51,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args) or 0)
-    except UsageError as exc:
+    except (UsageError, ValueError) as exc:
+        # Bad arguments and configuration values raise ValueError naming the problem (house rule),
+        # so they are reported as usage errors rather than tracebacks.
         print(f"curiosity {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

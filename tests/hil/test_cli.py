@@ -1,0 +1,35 @@
+"""The curiosity command line: every subcommand is offered, bad arguments exit 2 with a message."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil.cli import main
+
+
+def run(argv) -> int:
+    """main(argv)'s exit code, whether argparse exits (SystemExit) or main returns it."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
+
+
+def test_help_lists_the_subcommands():
+    exe = Path(sys.executable).with_name("curiosity")
+    out = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=True).stdout
+    for name in ("world", "trainee", "rollout", "sitl", "demo", "bench"):
+        assert name in out
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["rollout", "--seeds", "5:2"], "0 <= A < B"),
+    (["rollout", "--seeds", "20000:20001"], "not an evaluation seed"),
+    (["rollout", "--wn", "1.5", "--scenes", "1"], "--wn must lie in [0, 1]"),
+    (["rollout", "--policy", "magic", "--scenes", "1"], "unknown --policy"),
+    (["bench", "trainee", "--scenes", "0"], "--scenes"),
+])
+def test_bad_arguments_exit_2_naming_the_problem(argv, message, capsys):
+    assert run(argv) == 2
+    assert message in capsys.readouterr().err
