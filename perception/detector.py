@@ -43,6 +43,9 @@ class DetectorConfig:
     """Channels of the backbone's output, the features the head sees (and the cache stores)."""
     head_hidden: int = 48
     """Hidden channels of the head (trained online)."""
+    out_stride: int = 4
+    """Pixels per head cell, 4 or 8. At 8 the backbone ends with a 2 × 2 average pool (ceil mode:
+    21 × 21 → 11 × 11 cells), so the cached features and every head operation shrink 3.6×."""
     top_k: int = 10
     """Detections kept per view after peak extraction (COCOeval counts up to 100)."""
     nms_iou: float = 0.5
@@ -56,25 +59,34 @@ class DetectorConfig:
         if not (0.0 < self.nms_iou <= 1.0 and 0.0 < self.nms_containment <= 1.0):
             raise ValueError(f"DetectorConfig.nms_iou and nms_containment must be in (0, 1], got "
                              f"{self.nms_iou} and {self.nms_containment}")
+        if self.out_stride not in (4, 8):
+            raise ValueError(f"DetectorConfig.out_stride must be 4 or 8, got {self.out_stride}")
         for name in ("stem_channels", "mid_channels", "feat_channels", "head_hidden", "top_k"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DetectorConfig.{name} must be at least 1, got {getattr(self, name)}")
 
     @property
     def stride(self) -> int:
-        """Pixels per feature cell (two stride-2 convolutions)."""
-        return 4
+        """Pixels per head cell (two stride-2 convolutions, then the optional 2 × 2 pool)."""
+        return self.out_stride
 
     @property
     def grid(self) -> int:
-        """Feature cells per side: 21 for 84 px."""
-        return self.image_size // self.stride
+        """Head cells per side: 21 for 84 px at stride 4, 11 at stride 8 (the last cell is cut)."""
+        return -(-self.image_size // self.stride)
+
+    @property
+    def context_dilation(self) -> int:
+        """Dilation of the head's depthwise context block: 16 px between taps at either stride."""
+        return 16 // self.stride
 
     def arch(self) -> dict:
         """The fields a weights file must match (decoding settings may differ)."""
         d = asdict(self)
         for key in ("top_k", "nms_iou", "nms_containment"):
             d.pop(key)
+        if d["out_stride"] == 4:  # files written before the field existed are stride 4
+            d.pop("out_stride")
         return d
 
 
@@ -90,13 +102,15 @@ class Backbone(nn.Module):
         self.pw3 = nn.Conv2d(c2, c3, 1)
         self.dw4 = nn.Conv2d(c3, c3, 3, padding=2, dilation=2, groups=c3)
         self.pw4 = nn.Conv2d(c3, c3, 1)
+        self.pool = cfg.out_stride // 4
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x * (1.0 / 255.0) - 0.5
         x = F.relu(self.conv1(x))
         x = F.relu(self.conv2(x))
         x = F.relu(self.pw3(self.dw3(x)))
-        return F.relu(self.pw4(self.dw4(x)) + x)
+        x = F.relu(self.pw4(self.dw4(x)) + x)
+        return F.avg_pool2d(x, self.pool, ceil_mode=True) if self.pool > 1 else x
 
 
 class Head(nn.Module):
@@ -110,7 +124,8 @@ class Head(nn.Module):
     def __init__(self, cfg: DetectorConfig):
         super().__init__()
         c = cfg.feat_channels
-        self.ctx_dw = nn.Conv2d(c, c, 3, padding=4, dilation=4, groups=c)
+        dil = cfg.context_dilation
+        self.ctx_dw = nn.Conv2d(c, c, 3, padding=dil, dilation=dil, groups=c)
         self.ctx_pw = nn.Conv2d(c, c, 1)
         self.hidden = nn.Linear(c, cfg.head_hidden)
         self.out = nn.Linear(cfg.head_hidden, 5)
@@ -144,42 +159,53 @@ def decode(out: torch.Tensor, cfg: DetectorConfig) -> tuple[torch.Tensor, torch.
 
     Only cells that are the maximum of their 3 × 3 neighbourhood are candidates; the others get
     score 0 and sort last (a view always yields ``top_k`` rows; callers drop zero scores).
+    It runs in numpy (small arrays: torch's per-call overhead and its padded max-pool would
+    dominate); it matches the torch formulation to float rounding.
     """
     b, g = out.shape[0], cfg.grid
-    heat = torch.sigmoid(out[:, :, 0]).reshape(b, 1, g, g)
-    peaks = (heat * (F.max_pool2d(heat, 3, stride=1, padding=1) == heat)).reshape(b, -1)
     k = min(cfg.top_k, g * g)
-    scores, idx = peaks.topk(k, dim=1)
-    reg = out[:, :, 1:].gather(1, idx[:, :, None].expand(b, k, 4))
-    cy = torch.div(idx, g, rounding_mode="floor").float() + 0.5 + reg[..., 1]
-    cx = (idx % g).float() + 0.5 + reg[..., 0]
-    half_w = 0.5 * torch.exp(reg[..., 2].clamp(-4.0, 4.0))
-    half_h = 0.5 * torch.exp(reg[..., 3].clamp(-4.0, 4.0))
-    s = float(cfg.stride)
-    boxes = torch.stack([(cx - half_w) * s, (cy - half_h) * s, (cx + half_w) * s, (cy + half_h) * s], dim=2)
-    boxes = boxes.clamp(0.0, float(cfg.image_size))
-    return boxes, suppress_duplicates(boxes, scores, cfg.nms_iou, cfg.nms_containment)
+    with torch.no_grad():
+        o = out.detach().numpy()
+    heat = 1.0 / (1.0 + np.exp(-o[:, :, 0].reshape(b, g, g)))
+    # 3 × 3 maximum, separably, on a -inf border (what max_pool2d's padding does)
+    hp = np.pad(heat, ((0, 0), (1, 1), (1, 1)), constant_values=-np.inf)
+    rows = np.maximum(np.maximum(hp[:, :, :-2], hp[:, :, 1:-1]), hp[:, :, 2:])
+    local_max = np.maximum(np.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
+    peaks = np.where(local_max == heat, heat, np.float32(0.0)).reshape(b, -1)
+    idx = np.argsort(-peaks, axis=1, kind="stable")[:, :k]
+    scores = np.take_along_axis(peaks, idx, axis=1)
+    reg = np.take_along_axis(o[:, :, 1:], idx[:, :, None], axis=1)
+    cy = (idx // g).astype(np.float32) + np.float32(0.5) + reg[..., 1]
+    cx = (idx % g).astype(np.float32) + np.float32(0.5) + reg[..., 0]
+    half = np.float32(0.5) * np.exp(np.clip(reg[..., 2:4], -4.0, 4.0))
+    s = np.float32(cfg.stride)
+    boxes = np.stack([(cx - half[..., 0]) * s, (cy - half[..., 1]) * s,
+                      (cx + half[..., 0]) * s, (cy + half[..., 1]) * s], axis=2)
+    np.clip(boxes, 0.0, float(cfg.image_size), out=boxes)
+    scores = suppress_duplicates(boxes, scores, cfg.nms_iou, cfg.nms_containment)
+    return torch.from_numpy(boxes), torch.from_numpy(scores)
 
 
-def suppress_duplicates(boxes: torch.Tensor, scores: torch.Tensor, max_iou: float, max_containment: float) -> torch.Tensor:
-    """Greedy NMS over each view's peaks (sorted best first): a box whose IoU with a better kept
-    box exceeds ``max_iou``, or that lies inside one by more than ``max_containment`` of its own
-    area, gets score 0. A big subject often yields several heatmap peaks (a train's cars, a
-    plane's wings); without this they are confident false positives. Returns the new scores."""
-    x1, y1, x2, y2 = boxes.unbind(-1)
-    iw = (torch.minimum(x2[:, :, None], x2[:, None]) - torch.maximum(x1[:, :, None], x1[:, None])).clamp(min=0)
-    ih = (torch.minimum(y2[:, :, None], y2[:, None]) - torch.maximum(y1[:, :, None], y1[:, None])).clamp(min=0)
+def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, max_iou: float, max_containment: float) -> np.ndarray:
+    """Greedy NMS over each view's peaks (``boxes`` ``[B, K, 4]``, ``scores`` ``[B, K]``, sorted
+    best first): a box whose IoU with a better kept box exceeds ``max_iou``, or that lies inside
+    one by more than ``max_containment`` of its own area, gets score 0. A big subject often yields
+    several heatmap peaks (a train's cars, a plane's wings); without this they are confident false
+    positives. Returns the new scores (all views at once; the loop runs over the K ranks)."""
+    x1, y1, x2, y2 = (boxes[..., i] for i in range(4))
+    iw = np.clip(np.minimum(x2[:, :, None], x2[:, None]) - np.maximum(x1[:, :, None], x1[:, None]), 0, None)
+    ih = np.clip(np.minimum(y2[:, :, None], y2[:, None]) - np.maximum(y1[:, :, None], y1[:, None]), 0, None)
     inter = iw * ih
     area = (x2 - x1) * (y2 - y1)
-    iou = inter / (area[:, :, None] + area[:, None] - inter).clamp(min=1e-9)
-    inside = inter / area[:, None].clamp(min=1e-9)           # [b, i, j]: share of box j inside box i
-    dup = (iou > max_iou) | (inside > max_containment)
+    iou = inter / np.maximum(area[:, :, None] + area[:, None] - inter, 1e-9)
+    inside = inter / np.maximum(area[:, None], 1e-9)           # [b, i, j]: share of box j inside box i
+    k = scores.shape[1]
+    dup = ((iou > max_iou) | (inside > max_containment)) & np.triu(np.ones((k, k), bool), 1)
     keep = scores > 0
-    for i in range(scores.shape[1]):
+    for i in range(k - 1):
         # box i, if still kept, suppresses every later box it duplicates
-        later = torch.arange(scores.shape[1]) > i
-        keep = keep & ~(keep[:, i:i + 1] & dup[:, i] & later)
-    return torch.where(keep, scores, torch.zeros_like(scores))
+        keep &= ~(keep[:, i:i + 1] & dup[:, i])
+    return np.where(keep, scores, np.float32(0.0))
 
 
 REG_RADIUS = 1

@@ -28,7 +28,7 @@ import dataclasses
 import os
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +63,8 @@ class PretrainConfig:
     """Steps between checkpoints in ``work_dir``."""
     seed: int = 0
     """Seed of view draws, flips, batches and initial weights."""
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Architecture to pre-train (the trainee's ``TraineeConfig.detector`` must match it)."""
     threads: int = 1
     """torch threads while pre-training. One: on these shared cores two threads ran 13 steps/s
     alone but fell to 1-3 steps/s whenever another process ran (OpenMP spin-waits)."""
@@ -198,7 +200,7 @@ def pretrain(cfg: PretrainConfig = PretrainConfig(), out: Path | str = BASE_WEIG
     work_dir = Path(work_dir) if work_dir else Path.home() / ".cache" / "curiosity" / "pretrain"
     ckpt_path = work_dir / "checkpoint.pt"
     torch.set_num_threads(cfg.threads)
-    dcfg = DetectorConfig()
+    dcfg = cfg.detector
     data = build_dataset(cfg, work_dir, progress)
     for key in ("pos", "subj"):  # sorted by view for the batch lookup
         data[key] = data[key][np.argsort(data[key][:, 0], kind="stable")]
@@ -227,7 +229,7 @@ def pretrain(cfg: PretrainConfig = PretrainConfig(), out: Path | str = BASE_WEIG
         x = frames_to_tensor(rgb)
         fmap = model.backbone(x)
         loss_det = detection_loss(model.head(fmap), make_targets(pos, dcfg, ign))
-        colour_t = to_cells(F.avg_pool2d(x / 255.0, dcfg.stride))
+        colour_t = to_cells(F.avg_pool2d(x / 255.0, dcfg.stride, ceil_mode=True))
         loss_col = F.mse_loss(model.colour(to_cells(fmap)), colour_t) * 100.0
         loss = loss_det + cfg.colour_weight * loss_col
         opt.zero_grad(set_to_none=True)

@@ -117,6 +117,16 @@ def check_box(box, size: int) -> np.ndarray:
     return b
 
 
+def stack_targets(per_view: list[tuple]) -> tuple:
+    """One-view ``make_targets`` results → the batch's targets, equal to ``make_targets`` on all
+    the views' boxes at once (same rows in the same order), without redoing the Gaussians."""
+    if len(per_view) == 1:
+        return per_view[0]
+    heat, batch_idx, cell_idx, reg, n_obj, _ = zip(*per_view)
+    return (torch.cat(heat), torch.cat([torch.full_like(c, i) for i, c in enumerate(cell_idx)]),
+            torch.cat(cell_idx), torch.cat(reg), sum(n_obj), None)
+
+
 class Trainee:
     """The online-trained detector. See the module docstring for what a round does."""
 
@@ -154,8 +164,8 @@ class Trainee:
         with torch.no_grad():
             for p, base in zip(self.head.parameters(), self._base_head):
                 p.copy_(base)
-        self.optimizer = torch.optim.Adam(self.head.parameters(), lr=self.cfg.lr, foreach=True)
-        self._replay: deque[tuple[torch.Tensor, np.ndarray]] = deque(maxlen=self.cfg.replay_capacity)
+        self.optimizer = torch.optim.Adam(self.head.parameters(), lr=self.cfg.lr, fused=True)
+        self._replay: deque[tuple[torch.Tensor, tuple]] = deque(maxlen=self.cfg.replay_capacity)
         self._rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
         self.rounds = 0
 
@@ -188,17 +198,19 @@ class Trainee:
 
     # ------------------------------------------------------------------------------ training
     def _train_step(self, feat: torch.Tensor, box: np.ndarray) -> float:
-        picks = []
+        # one labelled view = its features and its training targets (made once, reused by replay)
+        item = (feat, make_targets([box[None]], self.cfg.detector))
+        batch = [item]
         if self._replay and self.cfg.replay_size:
             n = min(self.cfg.replay_size, len(self._replay))
-            picks = [self._replay[i] for i in self._rng.choice(len(self._replay), size=n, replace=False)]
-        feats = torch.cat([feat] + [f for f, _ in picks])
-        targets = make_targets([box[None]] + [b[None] for _, b in picks], self.cfg.detector)
+            batch += [self._replay[i] for i in self._rng.choice(len(self._replay), size=n, replace=False)]
+        feats = torch.cat([f for f, _ in batch])
+        targets = stack_targets([t for _, t in batch])
         self.optimizer.zero_grad(set_to_none=True)
         loss = detection_loss(self.head(feats), targets, self.cfg.reg_weight)
         loss.backward()
         self.optimizer.step()
-        self._replay.append((feat, box))
+        self._replay.append(item)
         self.rounds += 1
         return float(loss.detach())
 
