@@ -14,6 +14,7 @@ observation), so they can fly the same daemon.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +46,25 @@ class HeuristicConfig:
     refresh_moves: int = 2
     """Ask again after this many moves since the last box, even while tracking.
 
-    ``refresh_moves`` and ``max_stays`` were chosen on validation scenes VAL_SEEDS[:3] (platform A,
-    90 s episodes; ``scripts/tune_heuristic.py``). Mean AP gain at 60 s / 90 s and clicks in 90 s:
-    (1, 1) 0.27 / 0.32 / 19; (1, 3) 0.33 / 0.32 / 18; (2, 1) 0.22 / 0.30 / 13; (2, 3) 0.30 / 0.30 / 12;
-    (4, 1) 0.17 / 0.29 / 11; (4, 3) 0.27 / 0.35 / 9. (2, 3) keeps most of the first minute's gain for
-    two thirds of the clicks of (1, 3); three scenes are few, so read these as a coarse choice."""
+    Defaults are platform A's; :meth:`for_platform` gives each platform's (see there)."""
+
+    @classmethod
+    def for_platform(cls, platform: str) -> "HeuristicConfig":
+        """Settings chosen on validation scenes VAL_SEEDS[:3], 90 s episodes
+        (``scripts/tune_heuristic.py A|B``; mean AP gain at 60 s / 90 s, clicks in 90 s):
+
+        * A: (refresh_moves, max_stays) = (2, 3): 0.30 / 0.30 / 12, against (1, 3) 0.33 / 0.32 / 18,
+          (2, 1) 0.22 / 0.30 / 13, (4, 3) 0.27 / 0.35 / 9, (1, 1) 0.27 / 0.32 / 19, (4, 1) 0.17 / 0.29 / 11.
+        * B: (1, 0): 0.25 / 0.31 / 15, against (2, 1) 0.26 / 0.24 / 8, (2, 0) 0.23 / 0.26 / 12,
+          (1, 3) 0.16 / 0.32 / 8, (2, 3) 0.18 / 0.29 / 6, (4, 0) 0.29 / 0.14 / 11. With t_train = 2.5 s a
+          stay costs as much as a move that trains, so staying buys nothing that moving does not.
+
+        Three scenes are few: read these as coarse choices."""
+        if platform == "A":
+            return cls(refresh_moves=2, max_stays=3)
+        if platform == "B":
+            return cls(refresh_moves=1, max_stays=0)
+        raise ValueError(f"unknown platform {platform!r}: use 'A' or 'B'")
 
 
 class HeuristicPolicy:
@@ -98,11 +113,12 @@ class HeuristicPolicy:
         return action
 
 
-def make_policy(spec: str, seed: int = 0, **heuristic):
-    """``random`` or ``heuristic``; agent checkpoints come with the curiosity agent."""
+def make_policy(spec: str, seed: int = 0, platform: str = "A", **heuristic):
+    """``random`` or ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``);
+    agent checkpoints come with the curiosity agent."""
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "heuristic":
-        return HeuristicPolicy(HeuristicConfig(**heuristic))
+        return HeuristicPolicy(dataclasses.replace(HeuristicConfig.for_platform(platform), **heuristic))
     raise ValueError(f"unknown policy {spec!r}: use 'random' or 'heuristic' "
                      "(a trained agent's checkpoint path needs the curiosity agent, not built yet)")

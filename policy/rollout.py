@@ -66,7 +66,7 @@ def run_rollout(cfg: RolloutConfig, env: CuriosityEnv | None = None) -> dict:
     env = env or CuriosityEnv(EnvConfig(platform=cfg.platform, mode="eval", eval_seconds=cfg.seconds,
                                         eval_seeds=tuple(cfg.seeds), reward=RewardConfig(w_n=cfg.w_n),
                                         **cfg.env_overrides))
-    policy = make_policy(cfg.policy, cfg.policy_seed)
+    policy = make_policy(cfg.policy, cfg.policy_seed, platform=cfg.platform)
     if cfg.out is not None:
         cfg.out.mkdir(parents=True, exist_ok=True)
     traces = []

@@ -34,3 +34,11 @@ def test_heuristic_rules():
     assert h(obs(True, 0.9, r_frac=0.83)) == REQUEST  # refresh_moves since the last box: ask again
     assert h(obs(True, 0.1, r_frac=0.17)) == STAY
     assert make_policy("heuristic", refresh_moves=5).cfg.refresh_moves == 5
+
+
+def test_platform_settings():
+    assert make_policy("heuristic", platform="B").cfg.max_stays == 0
+    assert make_policy("heuristic", platform="A").cfg == HeuristicConfig.for_platform("A")
+    import pytest
+    with pytest.raises(ValueError, match="platform 'C'"):
+        make_policy("heuristic", platform="C")
