@@ -6,9 +6,11 @@ the online part is cheap and its inputs can be cached (see :mod:`perception.trai
 
 * **backbone** (frozen in flight): two stride-2 convolutions, then two depthwise-separable
   residual blocks (dilation 1, 2): 84 px RGB → a ``feat_channels``-deep map at stride 4
-  (21 × 21 cells), receptive field 31 px.
-* **head** (trained in flight): a third depthwise-separable residual block (dilation 4; receptive
-  field 63 px: subjects span 15-84 px in the disk views), then per cell a linear layer to
+  (21 × 21 cells), receptive field 31 px; at ``out_stride`` 8 (not shipped) a 2 × 2 average pool
+  then gives 11 × 11 cells.
+* **head** (trained in flight): a third depthwise-separable residual block (16 px between taps:
+  dilation 4 at stride 4, 2 at stride 8; receptive field about 63 px: subjects span 15-84 px in
+  the disk views), then per cell a linear layer to
   ``head_hidden`` channels, ReLU, and a linear layer to five outputs: the objectness logit, the offset of the object's
   centre from the cell centre (cells), and the log of its width and height (in cells). This is
   CenterNet's formulation ("Objects as Points", Zhou et al., 2019) on one class.
@@ -44,8 +46,10 @@ class DetectorConfig:
     head_hidden: int = 48
     """Hidden channels of the head (trained online)."""
     out_stride: int = 4
-    """Pixels per head cell, 4 or 8. At 8 the backbone ends with a 2 × 2 average pool (ceil mode:
-    21 × 21 → 11 × 11 cells), so the cached features and every head operation shrink 3.6×."""
+    """Pixels per head cell, 4 (the shipped base model) or 8. At 8 the backbone ends with a 2 × 2
+    average pool (ceil mode: 21 × 21 → 11 × 11 cells), so the cached features and every head
+    operation shrink 3.6×; a stride-8 base model was tried for issue #4 and missed P_0 (see
+    docs/BENCHMARKS.md), so it is not shipped."""
     top_k: int = 10
     """Detections kept per view after peak extraction (COCOeval counts up to 100)."""
     nms_iou: float = 0.5
