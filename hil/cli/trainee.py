@@ -20,8 +20,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     actions.required = True
 
     p = actions.add_parser("pretrain", help="pre-train the base detector on generated scenes (resumable)",
-                           description="Pre-train the base detector on PRETRAIN_SEEDS scenes: obstructions are "
-                           "positives, subjects and confusors are ignored, plus a colour auxiliary (see "
+                           description="Pre-train the base detector on PRETRAIN_SEEDS scenes: every object "
+                           "(obstructions, subject, confusors) is a positive, plus a colour auxiliary, so the "
+                           "base model detects objects but not which one is the subject (see "
                            "perception/pretrain.py). Rerunning resumes from the work directory's checkpoint.")
     p.add_argument("--scenes", type=int, default=None, help="pre-training scenes (default 200)")
     p.add_argument("--steps", type=int, default=None, help="optimiser steps (default 5000)")
