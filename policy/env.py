@@ -110,6 +110,9 @@ class EnvConfig:
         if not self.eval_seconds > 0:
             raise ValueError(f"EnvConfig.eval_seconds must be positive, got {self.eval_seconds}")
         self.timing  # validates t_click_s and t_idle_s
+        if self.disk != DiskConfig():
+            raise ValueError("EnvConfig.disk: the scene supply renders the paper's default disk only; "
+                             "another disk needs its own rendered views (not supported yet)")
 
     @property
     def timing(self) -> TimingConfig:

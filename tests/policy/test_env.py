@@ -9,7 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import policy  # noqa: F401  (registers curiosity/Disk-v0)
-from flight.geometry import DEFAULT_DISK
+from flight.geometry import DEFAULT_DISK, DiskConfig
 from flight.timing import BACKWARD, FORWARD, LEFT, REQUEST, RIGHT, STAY
 from policy.env import CuriosityEnv, EnvConfig
 from policy.reward import RewardConfig
@@ -142,7 +142,8 @@ def test_invalid_actions_and_configs(scenes):
     with pytest.raises(ValueError, match="action 6"):
         env.step(6)
     for kw, name in [(dict(platform="C"), "platform"), (dict(mode="fly"), "mode"), (dict(t_click_s=0), "t_click_s"),
-                     (dict(n_reward_views=0), "n_reward_views"), (dict(eval_seconds=-1), "eval_seconds")]:
+                     (dict(n_reward_views=0), "n_reward_views"), (dict(eval_seconds=-1), "eval_seconds"),
+                     (dict(disk=DiskConfig(d_m=80.0)), "disk")]:
         with pytest.raises(ValueError, match=name):
             EnvConfig(**kw)
     with pytest.raises(ValueError, match="not an evaluation seed"):
