@@ -47,7 +47,7 @@ the game, hence truncation).
 from __future__ import annotations
 
 import time
-from collections import defaultdict
+from collections import OrderedDict, defaultdict
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -94,7 +94,8 @@ class EnvConfig:
     """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50
     evaluation seeds. Validation seeds are accepted too (for tuning; never tune on evaluation)."""
     memory_scenes: int = 16
-    """Rendered scenes kept in memory (policy.scenes)."""
+    """Rendered scenes kept in memory (policy.scenes), and as many scenes' backbone features
+    (≈ 15 MB each)."""
     disk: DiskConfig = field(default_factory=DiskConfig)
     """θ, d, orbits, Δα (flight.geometry)."""
 
@@ -143,7 +144,7 @@ class CuriosityEnv(gym.Env):
         self._pool = training_pool(cfg.n_train_scenes) if cfg.mode == "train" else None
         self._eval_seeds = self._eval_seed_list()
         self._episode = 0
-        self._cache_key = None
+        self._feature_caches: OrderedDict = OrderedDict()
         self.profile_s: dict[str, float] = defaultdict(float)
         self._state = np.zeros((VIEW_SIZE, VIEW_SIZE, 5), np.uint8)
 
@@ -170,9 +171,13 @@ class CuriosityEnv(gym.Env):
             scene_seed = self._eval_seeds[self._episode % len(self._eval_seeds)]
         self._episode += 1
         self.views = self.scenes.get(scene_seed)
-        if self._cache_key != scene_seed:
-            self.cache = self.trainee.prepare_views(self.views.rgb)
-            self._cache_key = scene_seed
+        if scene_seed in self._feature_caches:          # backbone features: once per scene
+            self._feature_caches.move_to_end(scene_seed)
+        else:
+            self._feature_caches[scene_seed] = self.trainee.prepare_views(self.views.rgb)
+            while len(self._feature_caches) > self.cfg.memory_scenes:
+                self._feature_caches.popitem(last=False)
+        self.cache = self._feature_caches[scene_seed]
         self.profile_s["scene"] += time.perf_counter() - t0
 
         n_views = self.cfg.disk.n_views
