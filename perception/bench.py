@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=30, help="timing repeats (default 30)")
     parser.add_argument("--weights", default=None, help="base weights file (default: the shipped one)")
     parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's)")
+    parser.add_argument("--online-layers", choices=("all", "cells"), default=None,
+                        help="head layers trained online: all (shipped) or cells (context block frozen "
+                             "and cached per scene; default: TraineeConfig's)")
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -90,6 +93,8 @@ def run(args: argparse.Namespace) -> dict:
         cfg = dataclasses.replace(cfg, weights_path=str(args.weights))
     if args.lr is not None:
         cfg = dataclasses.replace(cfg, lr=args.lr)
+    if args.online_layers is not None:
+        cfg = dataclasses.replace(cfg, online_layers=args.online_layers)
     trainee = Trainee(cfg)
     seeds = study.split_seeds(args.split)[:args.scenes]
     every = 10
@@ -112,7 +117,7 @@ def run(args: argparse.Namespace) -> dict:
             times = timings(trainee, scene, args.repeats)
     gain10, gain1 = np.asarray(gain10), np.asarray(gain1)
     figures = {
-        "scenes": len(p0), "split": args.split,
+        "scenes": len(p0), "split": args.split, "online_layers": cfg.online_layers, "lr": cfg.lr,
         "p0_median": float(np.median(p0)),
         "rounds_to_085_median": float(np.median(r085)),
         "rounds_to_085_reached": float(np.mean(np.isfinite(r085))),

@@ -137,12 +137,20 @@ class Head(nn.Module):
             self.out.bias[0] = -2.19  # CenterNet's prior: sigmoid ≈ 0.1
 
     def forward(self, feats: torch.Tensor) -> torch.Tensor:
+        return self.cells(self.context(feats))
+
+    def context(self, feats: torch.Tensor) -> torch.Tensor:
+        """The context block: features ``[B, C, G, G]`` → per-cell ``x = relu(ctx_pw(ctx_dw(f)) + f)``
+        ``[B, L, C]``. It is what ``TraineeConfig.online_layers = "cells"`` freezes and caches."""
         # channels-last throughout: the depthwise convolution is ~8x faster on CPU that way, and
         # the per-cell view [B, L, C] of a channels-last map needs no copy
         feats = feats.contiguous(memory_format=torch.channels_last)
         ctx = to_cells(self.ctx_dw(feats).contiguous(memory_format=torch.channels_last))
         c = self.ctx_pw.weight.shape[0]
-        x = F.relu(F.linear(ctx, self.ctx_pw.weight.view(c, c), self.ctx_pw.bias) + to_cells(feats))
+        return F.relu(F.linear(ctx, self.ctx_pw.weight.view(c, c), self.ctx_pw.bias) + to_cells(feats))
+
+    def cells(self, x: torch.Tensor) -> torch.Tensor:
+        """The per-cell layers: ``[B, L, C]`` → ``[B, L, 5]`` (hidden, ReLU, out)."""
         return self.out(F.relu(self.hidden(x)))
 
 

@@ -19,6 +19,13 @@ variety. A round on a frame without a box is an error, not a no-op.
 
 :meth:`Trainee.reset` restores the head and the optimiser to the base model, clears the replay and
 reseeds the generator: bit-exact, no file read.
+
+**Online layers** (``TraineeConfig.online_layers``, an experiment for issue #4's speed target):
+``"all"`` (shipped) trains the whole head; ``"cells"`` keeps the head's context block (``ctx_dw``,
+``ctx_pw``) at the base model's weights, so its output is computed once per scene by
+:meth:`Trainee.prepare_views` (``ViewCache.context``) and a round or an AP pass runs only the
+per-cell layers (``hidden``, ``out``). The plain path computes the same context one frame at a
+time, so the two paths stay bit-identical in either setting.
 """
 from __future__ import annotations
 
@@ -31,6 +38,9 @@ import torch
 from perception.detector import Backbone, DetectorConfig, Head, decode, detection_loss, frames_to_tensor, make_targets
 from perception.metrics import average_precision_flat
 from perception.weights import BASE_WEIGHTS, load_weights
+
+
+ONLINE_LAYERS = ("all", "cells")
 
 
 @dataclass(frozen=True)
@@ -57,6 +67,11 @@ class TraineeConfig:
     output threshold 0.3). ``detect`` returns every peak; this is for callers."""
     seed: int = 0
     """Seed of the replay draws after ``reset()`` without a seed."""
+    online_layers: str = "all"
+    """Which head layers train online: ``"all"`` (the shipped default) or ``"cells"`` (the context
+    block stays at the base model's weights and is cached per scene; only ``hidden`` and ``out``
+    train). Ours, an experiment for issue #4's speed target (docs/BENCHMARKS.md, "frozen context
+    block"); the paper fine-tunes its SSD without saying which layers."""
     torch_threads: int | None = 1
     """``torch.set_num_threads`` applied on construction (process-wide; None leaves it). One thread:
     the ops are small, two threads gained little here, and it leaves the second core to the
@@ -72,6 +87,8 @@ class TraineeConfig:
             raise ValueError(f"TraineeConfig.reg_weight must be ≥ 0, got {self.reg_weight}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
+        if self.online_layers not in ONLINE_LAYERS:
+            raise ValueError(f"TraineeConfig.online_layers must be one of {ONLINE_LAYERS}, got {self.online_layers!r}")
         if self.torch_threads is not None and self.torch_threads < 1:
             raise ValueError(f"TraineeConfig.torch_threads must be ≥ 1 or None, got {self.torch_threads}")
 
@@ -88,6 +105,9 @@ class ViewCache:
     """float32 ``[V, C, G, G]`` (channels-last in memory): the frozen backbone's output."""
     backbone_key: int
     """Identity of the backbone that made it (a cache from another trainee is refused)."""
+    context: torch.Tensor | None = None
+    """float32 ``[V, L, C]``: the frozen context block's per-cell output, with
+    ``online_layers = "cells"`` only (None otherwise)."""
 
     @property
     def n_views(self) -> int:
@@ -154,6 +174,10 @@ class Trainee:
             self.meta = {"source": str(path), **payload["meta"]}
         self.backbone.eval().requires_grad_(False)
         self.head.train()
+        self._cells_only = self.cfg.online_layers == "cells"
+        if self._cells_only:
+            self.head.ctx_dw.requires_grad_(False)
+            self.head.ctx_pw.requires_grad_(False)
         self._base_head = [p.detach().clone() for p in self.head.parameters()]
         self._backbone_key = id(self.backbone)
         self.reset()
@@ -164,7 +188,8 @@ class Trainee:
         with torch.no_grad():
             for p, base in zip(self.head.parameters(), self._base_head):
                 p.copy_(base)
-        self.optimizer = torch.optim.Adam(self.head.parameters(), lr=self.cfg.lr, fused=True)
+        online = [p for p in self.head.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.Adam(online, lr=self.cfg.lr, fused=True)
         self._replay: deque[tuple[torch.Tensor, tuple]] = deque(maxlen=self.cfg.replay_capacity)
         self._rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
         self.rounds = 0
@@ -174,20 +199,32 @@ class Trainee:
         return [p.detach().clone() for p in self.head.parameters()]
 
     # ------------------------------------------------------------------------------ features
-    def _features(self, frames: np.ndarray) -> torch.Tensor:
+    def _features(self, frames: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Backbone features and (``"cells"`` only) the frozen context, one frame at a time."""
         with torch.no_grad():
-            feats = torch.cat([self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))])
-            return feats.contiguous(memory_format=torch.channels_last)
+            feats = [self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))]
+            context = torch.cat([self.head.context(f) for f in feats]) if self._cells_only else None
+            return torch.cat(feats).contiguous(memory_format=torch.channels_last), context
+
+    def _online_input(self, cache: ViewCache, idx: torch.Tensor) -> torch.Tensor:
+        """What the online layers take for views ``idx``: features, or the cached context."""
+        return (cache.context if self._cells_only else cache.features).index_select(0, idx)
+
+    def _online(self, inputs: torch.Tensor) -> torch.Tensor:
+        return self.head.cells(inputs) if self._cells_only else self.head(inputs)
 
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
-        """Backbone features of ``frames`` uint8 ``[V, N, N, 3]``, once per scene."""
+        """Backbone features of ``frames`` uint8 ``[V, N, N, 3]`` (and, with ``online_layers =
+        "cells"``, the frozen context block's output), once per scene."""
         check_frame(frames, self.cfg.detector.image_size, "frames")
         if frames.ndim != 4 or len(frames) == 0:
             raise ValueError(f"frames must have shape [V, N, N, 3] with V ≥ 1, got {frames.shape}")
-        return ViewCache(self._features(frames), self._backbone_key)
+        feats, context = self._features(frames)
+        return ViewCache(feats, self._backbone_key, context)
 
     def _check_cache(self, cache: ViewCache) -> None:
-        if not isinstance(cache, ViewCache) or cache.backbone_key != self._backbone_key:
+        if not isinstance(cache, ViewCache) or cache.backbone_key != self._backbone_key \
+                or (cache.context is not None) != self._cells_only:
             raise ValueError("cache was not made by this trainee's prepare_views")
 
     def _indices(self, cache: ViewCache, view_indices) -> torch.Tensor:
@@ -198,7 +235,8 @@ class Trainee:
 
     # ------------------------------------------------------------------------------ training
     def _train_step(self, feat: torch.Tensor, box: np.ndarray) -> float:
-        # one labelled view = its features and its training targets (made once, reused by replay)
+        # one labelled view = the online layers' input (features, or the frozen context) and its
+        # training targets (made once, reused by replay)
         item = (feat, make_targets([box[None]], self.cfg.detector))
         batch = [item]
         if self._replay and self.cfg.replay_size:
@@ -207,7 +245,7 @@ class Trainee:
         feats = torch.cat([f for f, _ in batch])
         targets = stack_targets([t for _, t in batch])
         self.optimizer.zero_grad(set_to_none=True)
-        loss = detection_loss(self.head(feats), targets, self.cfg.reg_weight)
+        loss = detection_loss(self._online(feats), targets, self.cfg.reg_weight)
         loss.backward()
         self.optimizer.step()
         self._replay.append(item)
@@ -223,7 +261,8 @@ class Trainee:
         if frame.ndim != 3:
             raise ValueError(f"frame must have shape [{size}, {size}, 3], got {frame.shape}")
         b = check_box(box, size)
-        return self._train_step(self._features(frame[None]), b)
+        feats, context = self._features(frame[None])
+        return self._train_step(context if self._cells_only else feats, b)
 
     def train_round_cached(self, cache: ViewCache, view_index: int, box) -> float:
         """:meth:`train_round` on view ``view_index`` of a prepared scene (bit-identical)."""
@@ -232,12 +271,13 @@ class Trainee:
                 or not 0 <= view_index < cache.n_views:
             raise ValueError(f"view_index must be an integer in 0..{cache.n_views - 1}, got {view_index!r}")
         b = check_box(box, self.cfg.detector.image_size)
-        return self._train_step(cache.features[int(view_index):int(view_index) + 1], b)
+        src = cache.context if self._cells_only else cache.features
+        return self._train_step(src[int(view_index):int(view_index) + 1], b)
 
     # ----------------------------------------------------------------------------- detection
-    def _detect_feats(self, feats: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    def _detect_feats(self, inputs: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         with torch.inference_mode():
-            boxes, scores = decode(self.head(feats), self.cfg.detector)
+            boxes, scores = decode(self._online(inputs), self.cfg.detector)
         return boxes.numpy(), scores.numpy()
 
     def detect(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -254,7 +294,7 @@ class Trainee:
         idx = self._indices(cache, view_indices)
         if len(idx) == 0:
             return []
-        boxes, scores = self._detect_feats(cache.features.index_select(0, idx))
+        boxes, scores = self._detect_feats(self._online_input(cache, idx))
         keep = scores > 0.0
         return [(boxes[i][keep[i]], scores[i][keep[i]]) for i in range(len(idx))]
 
@@ -272,7 +312,7 @@ class Trainee:
         gt = np.asarray(gt_boxes, dtype=np.float64)
         if gt.shape != (len(idx), 4):
             raise ValueError(f"gt_boxes must have shape [{len(idx)}, 4], got {gt.shape}")
-        boxes, scores = self._detect_feats(cache.features.index_select(0, idx))
+        boxes, scores = self._detect_feats(self._online_input(cache, idx))
         keep = scores > 0.0
         view_ids = np.broadcast_to(np.arange(len(idx))[:, None], scores.shape)
         return average_precision_flat(boxes[keep], scores[keep], view_ids[keep], gt)

@@ -65,11 +65,12 @@ def test_reset_with_another_seed_changes_the_replay_draws():
     assert not _same(runs[0], runs[1])
 
 
-def test_cached_path_is_identical_to_the_plain_path():
+@pytest.mark.parametrize("online_layers", ["all", "cells"])
+def test_cached_path_is_identical_to_the_plain_path(online_layers):
     frames, boxes = _frames(12)
     gt = boxes.copy()
     gt[3] = np.nan
-    plain, cached = _random_trainee(), _random_trainee()
+    plain, cached = _random_trainee(online_layers=online_layers), _random_trainee(online_layers=online_layers)
     cache = cached.prepare_views(frames)
     order = [0, 5, 5, 2, 11, 7, 0, 9]
     for i in order:
