@@ -25,8 +25,6 @@ resumes from them (``fresh=True`` starts over). The result is written atomically
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +34,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from logs.files import atomic_write
 from perception.detector import Backbone, DetectorConfig, Head, detection_loss, frames_to_tensor, make_targets, to_cells
 from perception.weights import BASE_WEIGHTS, save_weights
 
@@ -113,18 +112,6 @@ def scene_examples(views, rng: np.random.Generator, n_views: int) -> dict[str, n
     return {"rgb": rgb[pick], "pos": flat(pos, 5), "subj": flat(subj, 6)}
 
 
-def _atomic_save(obj, path: Path, saver) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        saver(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def build_dataset(cfg: PretrainConfig, work_dir: Path, progress: bool = True) -> dict[str, np.ndarray]:
     """Render (or reload) the pre-training scenes; one ``.npz`` per scene in ``work_dir/scenes``."""
     from tqdm import tqdm
@@ -138,7 +125,7 @@ def build_dataset(cfg: PretrainConfig, work_dir: Path, progress: bool = True) ->
             renderer = renderer or SceneRenderer(sizes=(DetectorConfig().image_size,))
             views = renderer.render_disk(generate_scene(seed))[DetectorConfig().image_size]
             ex = scene_examples(views, np.random.default_rng([cfg.seed, seed]), cfg.views_per_scene)
-            _atomic_save(ex, path, lambda obj, p: np.savez_compressed(open(p, "wb"), **obj))
+            atomic_write(path, lambda f: np.savez_compressed(f, **ex))
         with np.load(path) as z:
             part = {k: z[k] for k in ("rgb", "pos", "subj")}
         # per scene: are its subject-type objects positives or ignored? (seeded coin)
@@ -244,9 +231,9 @@ def pretrain(cfg: PretrainConfig = PretrainConfig(), out: Path | str = BASE_WEIG
             bar.set_postfix(det=f"{recent[0]:.3f}", colour=f"{recent[1]:.3f}")
         stopping = stop_after_steps is not None and step >= stop_after_steps
         if step % cfg.checkpoint_every == 0 or step == cfg.steps or stopping:
-            _atomic_save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
-                          "rng": rng.bit_generator.state, "step": step, "losses": losses,
-                          "config": dataclasses.asdict(cfg)}, ckpt_path, torch.save)
+            state = {"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                     "rng": rng.bit_generator.state, "step": step, "losses": losses, "config": dataclasses.asdict(cfg)}
+            atomic_write(ckpt_path, lambda f: torch.save(state, f))
         if stopping:
             bar.close()
             return {"out": None, "steps": step, "images": int(len(data["rgb"])), "stopped": True}

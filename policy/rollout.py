@@ -10,8 +10,6 @@ them, and ``P_telapsed`` in 1-second bins (``out/p_telapsed.csv``, plotted in
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,6 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from flight.timing import REQUEST
+from logs.files import atomic_write
 from policy.env import CuriosityEnv, EnvConfig
 from policy.metrics import Trace, aggregate, p_telapsed
 from policy.reward import RewardConfig
@@ -40,10 +39,7 @@ class RolloutConfig:
 
 
 def _write_json(path: Path, obj) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f)
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(obj).encode())
 
 
 def run_episode(env: CuriosityEnv, policy, scene_seed: int) -> Trace:

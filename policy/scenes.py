@@ -17,13 +17,13 @@ the fork.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from logs.files import atomic_write
 from perception.world import DiskViews, SceneRenderer, generate_scene
 from perception.world import seeds as world_seeds
 
@@ -109,12 +109,8 @@ class SceneSupply:
         if path is None:
             return
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                np.savez_compressed(f, rgb=views.rgb, box=views.box, visible=views.visible,
-                                    visible_frac=views.visible_frac)
-            os.replace(tmp, path)
+            atomic_write(path, lambda f: np.savez_compressed(f, rgb=views.rgb, box=views.box, visible=views.visible,
+                                                             visible_frac=views.visible_frac))
         except OSError:
             pass                   # an unwritable cache only costs speed
 

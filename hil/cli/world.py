@@ -7,13 +7,13 @@ sheet per subject type (the README's pictures).
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import sys
 import tempfile
 from pathlib import Path
 
 from hil.cli import UsageError
+from logs.files import atomic_write
 
 MIN_CLI_SIZE, MAX_CLI_SIZE = 32, 1024
 GALLERY_ANGLES = tuple(range(0, 30, 3))
@@ -122,10 +122,6 @@ def run_gallery(args: argparse.Namespace) -> int:
             views = renderer.render_disk(generate_scene(seed))[84]
             png = encode_png(contact_sheet(views, angles=GALLERY_ANGLES, tile_px=args.tile), colours=128)
             path = args.out / f"scene_{type_name}.png"
-            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=args.out)
-            with os.fdopen(fd, "wb") as f:
-                f.write(png)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
+            atomic_write(path, png)
             print(f"{path} (seed {seed}, {len(png) // 1024} KiB)")
     return 0

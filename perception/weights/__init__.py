@@ -14,11 +14,11 @@ atomically (a temporary file renamed over the target), so a crash never leaves h
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import torch
+
+from logs.files import atomic_write
 
 FORMAT = "curiosity-detector"
 VERSION = 1
@@ -38,18 +38,7 @@ def save_weights(path: str | Path, arch: dict, backbone: dict, head: dict, meta:
                "backbone": {k: v.detach().clone().contiguous() for k, v in backbone.items()},
                "head": {k: v.detach().clone().contiguous() for k, v in head.items()},
                "meta": dict(meta or {})}
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a weights file is package data
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda f: torch.save(payload, f))
 
 
 def _check_state(path: Path, part: str, got: dict, expected: dict) -> None:
