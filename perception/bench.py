@@ -35,10 +35,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-rounds", type=int, default=400, help="oracle rounds cap (default 400)")
     parser.add_argument("--repeats", type=int, default=30, help="timing repeats (default 30)")
     parser.add_argument("--weights", default=None, help="base weights file (default: the shipped one)")
-    parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's)")
+    parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's, 1e-2 for cells, 3e-3 for all)")
     parser.add_argument("--online-layers", choices=("all", "cells"), default=None,
-                        help="head layers trained online: all (shipped) or cells (context block frozen "
-                             "and cached per scene; default: TraineeConfig's)")
+                        help="head layers trained online: cells (the default: the context block frozen "
+                             "and cached per scene) or all (the whole head, through torch)")
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -117,7 +117,7 @@ def run(args: argparse.Namespace) -> dict:
             times = timings(trainee, scene, args.repeats)
     gain10, gain1 = np.asarray(gain10), np.asarray(gain1)
     figures = {
-        "scenes": len(p0), "split": args.split, "online_layers": cfg.online_layers, "lr": cfg.lr,
+        "scenes": len(p0), "split": args.split, "online_layers": cfg.online_layers, "lr": cfg.online_lr,
         "p0_median": float(np.median(p0)),
         "rounds_to_085_median": float(np.median(r085)),
         "rounds_to_085_reached": float(np.mean(np.isfinite(r085))),

@@ -167,25 +167,33 @@ def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
 
 
 def decode(out: torch.Tensor, cfg: DetectorConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """Head output ``[B, L, 5]`` → boxes ``[B, K, 4]`` (pixels, clipped) and scores ``[B, K]``.
+    """:func:`decode_numpy` on a torch head output; returns torch tensors."""
+    with torch.no_grad():
+        boxes, scores = decode_numpy(out.detach().numpy(), cfg)
+    return torch.from_numpy(boxes), torch.from_numpy(scores)
+
+
+def decode_numpy(o: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Head output float32 ``[B, L, 5]`` → boxes ``[B, K, 4]`` (pixels, clipped) and scores ``[B, K]``.
 
     Only cells that are the maximum of their 3 × 3 neighbourhood are candidates; the others get
     score 0 and sort last (a view always yields ``top_k`` rows; callers drop zero scores).
     It runs in numpy (small arrays: torch's per-call overhead and its padded max-pool would
     dominate); it matches the torch formulation to float rounding.
     """
-    b, g = out.shape[0], cfg.grid
+    b, g = o.shape[0], cfg.grid
     k = min(cfg.top_k, g * g)
-    with torch.no_grad():
-        o = out.detach().numpy()
-    heat = 1.0 / (1.0 + np.exp(-o[:, :, 0].reshape(b, g, g)))
-    # 3 × 3 maximum, separably, on a -inf border (what max_pool2d's padding does)
-    hp = np.pad(heat, ((0, 0), (1, 1), (1, 1)), constant_values=-np.inf)
+    # 3 × 3 maximum of the logits (the sigmoid is monotone: same peaks, and it is then needed
+    # only for the k kept), separably, on a -inf border (what max_pool2d's padding does)
+    hp = np.full((b, g + 2, g + 2), -np.inf, np.float32)
+    hp[:, 1:-1, 1:-1] = o[:, :, 0].reshape(b, g, g)
+    logit = hp[:, 1:-1, 1:-1]
     rows = np.maximum(np.maximum(hp[:, :, :-2], hp[:, :, 1:-1]), hp[:, :, 2:])
     local_max = np.maximum(np.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
-    peaks = np.where(local_max == heat, heat, np.float32(0.0)).reshape(b, -1)
+    peaks = np.where(local_max == logit, logit, np.float32(-np.inf)).reshape(b, -1)
     idx = np.argsort(-peaks, axis=1, kind="stable")[:, :k]
-    scores = np.take_along_axis(peaks, idx, axis=1)
+    top = np.take_along_axis(peaks, idx, axis=1)
+    scores = np.where(np.isfinite(top), 1.0 / (1.0 + np.exp(-top)), 0.0).astype(np.float32)
     reg = np.take_along_axis(o[:, :, 1:], idx[:, :, None], axis=1)
     cy = (idx // g).astype(np.float32) + np.float32(0.5) + reg[..., 1]
     cx = (idx % g).astype(np.float32) + np.float32(0.5) + reg[..., 0]
@@ -194,8 +202,7 @@ def decode(out: torch.Tensor, cfg: DetectorConfig) -> tuple[torch.Tensor, torch.
     boxes = np.stack([(cx - half[..., 0]) * s, (cy - half[..., 1]) * s,
                       (cx + half[..., 0]) * s, (cy + half[..., 1]) * s], axis=2)
     np.clip(boxes, 0.0, float(cfg.image_size), out=boxes)
-    scores = suppress_duplicates(boxes, scores, cfg.nms_iou, cfg.nms_containment)
-    return torch.from_numpy(boxes), torch.from_numpy(scores)
+    return boxes, suppress_duplicates(boxes, scores, cfg.nms_iou, cfg.nms_containment)
 
 
 def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, max_iou: float, max_containment: float) -> np.ndarray:

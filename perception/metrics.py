@@ -49,6 +49,17 @@ def _check_boxes(name: str, boxes: np.ndarray, allow_nan: bool) -> np.ndarray:
     return boxes
 
 
+def _ground_truth(gt: np.ndarray, max_dets: int) -> tuple[np.ndarray, int]:
+    """Which views have a ground-truth box, and how many; raises where AP is undefined."""
+    if max_dets < 1:
+        raise ValueError(f"max_dets must be at least 1, got {max_dets}")
+    has_gt = ~np.isnan(gt).any(axis=1)
+    n_gt = int(has_gt.sum())
+    if n_gt == 0:
+        raise ValueError("no view has a ground-truth box: AP is undefined")
+    return has_gt, n_gt
+
+
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise IoU of two ``[n, 4]`` arrays of x1, y1, x2, y2 boxes (0 where the union is 0)."""
     a = np.asarray(a, dtype=np.float64)
@@ -86,12 +97,7 @@ def average_precision_flat(boxes: np.ndarray, scores: np.ndarray, view_ids: np.n
     if len(view_ids) and (not np.issubdtype(view_ids.dtype, np.integer)
                           or view_ids.min() < 0 or view_ids.max() >= len(gt)):
         raise ValueError(f"view ids must be integers in 0..{len(gt) - 1}")
-    if max_dets < 1:
-        raise ValueError(f"max_dets must be at least 1, got {max_dets}")
-    has_gt = ~np.isnan(gt).any(axis=1)
-    n_gt = int(has_gt.sum())
-    if n_gt == 0:
-        raise ValueError("no view has a ground-truth box: AP is undefined")
+    has_gt, n_gt = _ground_truth(gt, max_dets)
     if len(scores) == 0:
         return 0.0
 
@@ -114,6 +120,12 @@ def average_precision_flat(boxes: np.ndarray, scores: np.ndarray, view_ids: np.n
         first_match = idx[np.r_[True, v[idx][1:] != v[idx][:-1]]]
         tp[first_match] = True
 
+    return _ap_from_ranked(s, tp, n_gt)
+
+
+def _ap_from_ranked(s: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
+    """Step 3: detections' scores ``s`` and true-positive flags ``tp`` in view order (then
+    per-view order) → AP."""
     # Merge views: stable by score, so ties keep view order then per-view order.
     merged = np.argsort(-s, kind="mergesort")
     tp = tp[merged]
@@ -127,6 +139,37 @@ def average_precision_flat(boxes: np.ndarray, scores: np.ndarray, view_ids: np.n
     valid = inds < len(precision)
     q[valid] = precision[inds[valid]]
     return float(q.mean())
+
+
+def average_precision_dense(boxes: np.ndarray, scores: np.ndarray, gt_boxes: np.ndarray,
+                            max_dets: int = MAX_DETS) -> float:
+    """AP@0.5 from detections in fixed-size slots, the detector's own layout: ``boxes``
+    ``[V, K, 4]`` and ``scores`` ``[V, K]`` with a score of 0 for an empty slot (a detection needs
+    a positive score), ``gt_boxes`` ``[V, 4]`` (NaN rows: not visible). Equal to
+    :func:`average_precision_flat` on the non-empty slots in slot order, without its sorting by view."""
+    boxes = np.asarray(boxes, dtype=np.float64)
+    scores = np.asarray(scores, dtype=np.float64)
+    if boxes.ndim != 3 or boxes.shape[2] != 4 or scores.shape != boxes.shape[:2]:
+        raise ValueError(f"boxes must be [V, K, 4] and scores [V, K], got {boxes.shape} and {scores.shape}")
+    gt = _check_boxes("gt_boxes", gt_boxes, allow_nan=True)
+    if len(gt) != len(scores):
+        raise ValueError(f"gt_boxes has {len(gt)} rows for {len(scores)} views of detections")
+    if not np.isfinite(scores).all() or not np.isfinite(boxes).all():
+        raise ValueError("detection boxes and scores must be finite")
+    if ((boxes[..., 2] < boxes[..., 0]) | (boxes[..., 3] < boxes[..., 1]))[scores > 0].any():
+        raise ValueError("a detection box has x2 < x1 or y2 < y1")
+    has_gt, n_gt = _ground_truth(gt, max_dets)
+    order = np.argsort(-scores, axis=1, kind="stable")       # per view, best first; ties in slot order
+    scores = np.take_along_axis(scores, order, axis=1)
+    boxes = np.take_along_axis(boxes, order[..., None], axis=1)
+    valid = scores > 0.0
+    valid[:, max_dets:] = False
+    iou = box_iou(boxes, np.nan_to_num(gt)[:, None, :])
+    match = valid & has_gt[:, None] & (iou >= IOU_THRESHOLD)
+    tp = match & (np.cumsum(match, axis=1) == 1)             # the first match of each view
+    if not valid.any():
+        return 0.0
+    return _ap_from_ranked(scores[valid], tp[valid], n_gt)
 
 
 def average_precision(det_boxes: Sequence[np.ndarray], det_scores: Sequence[np.ndarray],

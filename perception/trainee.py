@@ -20,12 +20,15 @@ variety. A round on a frame without a box is an error, not a no-op.
 :meth:`Trainee.reset` restores the head and the optimiser to the base model, clears the replay and
 reseeds the generator: bit-exact, no file read.
 
-**Online layers** (``TraineeConfig.online_layers``, an experiment for issue #4's speed target):
-``"all"`` (shipped) trains the whole head; ``"cells"`` keeps the head's context block (``ctx_dw``,
-``ctx_pw``) at the base model's weights, so its output is computed once per scene by
-:meth:`Trainee.prepare_views` (``ViewCache.context``) and a round or an AP pass runs only the
-per-cell layers (``hidden``, ``out``). The plain path computes the same context one frame at a
-time, so the two paths stay bit-identical in either setting.
+**Online layers** (``TraineeConfig.online_layers``). ``"cells"`` (the default, chosen for issue
+#4's speed target) keeps the head's context block (``ctx_dw``, ``ctx_pw``) at the base model's
+weights and trains only the per-cell layers (``hidden``, ``out``). The context block's output is
+then fixed per scene: :meth:`Trainee.prepare_views` computes it (``ViewCache.frozen``) and a round
+or an AP pass runs only the per-cell layers on it, in numpy with a hand-written gradient and Adam
+(:mod:`perception.cellhead`; the same arithmetic as torch's, about 3× faster on these shapes).
+``"all"`` trains the whole head through torch's autograd and Adam (the issue #3 setting). The
+plain path computes the same frozen output one frame at a time, so the two paths stay
+bit-identical in either setting.
 """
 from __future__ import annotations
 
@@ -35,12 +38,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from perception.detector import Backbone, DetectorConfig, Head, decode, detection_loss, frames_to_tensor, make_targets
-from perception.metrics import average_precision_flat
+from perception.cellhead import CellHead, CellTargets
+from perception.detector import (Backbone, DetectorConfig, Head, decode_numpy, detection_loss, frames_to_tensor,
+                                 make_targets)
+from perception.metrics import average_precision_dense
 from perception.weights import BASE_WEIGHTS, load_weights
 
-
 ONLINE_LAYERS = ("all", "cells")
+DEFAULT_LR = {"all": 3e-3, "cells": 1e-2}
+"""Online learning rate per setting, each chosen on the 20 validation scenes 10000-10019
+(docs/BENCHMARKS.md): the smallest rate with the best median oracle rounds to AP 0.85 that stays
+clear of the "trivial" bound of 50 rounds ("all": 3e-3 → 90 rounds, 6e-3 → 60; "cells": 1e-2 → 90,
+3e-3 → 150, 2e-2 → 90 with a weaker one-view gain)."""
 
 
 @dataclass(frozen=True)
@@ -51,10 +60,14 @@ class TraineeConfig:
     """Detector architecture; must match the weights file."""
     weights_path: str | None = None
     """Base model to load; None = the shipped ``perception/weights/base.pt`` (the paper's pre-trained SSD)."""
-    lr: float = 3e-3
-    """Online learning rate of the head (Adam). Ours, chosen on 20 validation scenes (seeds
-    10000-10019): 3e-3 needs a median 90 oracle rounds to AP 0.85 (6e-3: 60, too close to the
-    "trivial" bound of 50) and 50 rounds on one view never collapse AP (docs/BENCHMARKS.md)."""
+    online_layers: str = "cells"
+    """Which head layers train online: ``"cells"`` (the context block stays at the base model's
+    weights and is cached per scene; ``hidden`` and ``out`` train) or ``"all"``. Ours: the paper
+    fine-tunes its SSD without saying which layers. "cells" keeps every issue #3 figure on the
+    evaluation scenes and makes an environment step several times cheaper (docs/BENCHMARKS.md)."""
+    lr: float | None = None
+    """Online learning rate of the head (Adam); None = ``DEFAULT_LR[online_layers]`` (1e-2 for
+    "cells", 3e-3 for "all"; ours, chosen on validation scenes)."""
     replay_size: int = 3
     """Earlier labelled views added to each round's minibatch (ours; the paper trains on one view)."""
     replay_capacity: int = 64
@@ -67,19 +80,15 @@ class TraineeConfig:
     output threshold 0.3). ``detect`` returns every peak; this is for callers."""
     seed: int = 0
     """Seed of the replay draws after ``reset()`` without a seed."""
-    online_layers: str = "all"
-    """Which head layers train online: ``"all"`` (the shipped default) or ``"cells"`` (the context
-    block stays at the base model's weights and is cached per scene; only ``hidden`` and ``out``
-    train). Ours, an experiment for issue #4's speed target (docs/BENCHMARKS.md, "frozen context
-    block"); the paper fine-tunes its SSD without saying which layers."""
     torch_threads: int | None = 1
     """``torch.set_num_threads`` applied on construction (process-wide; None leaves it). One thread:
-    the ops are small, two threads gained little here, and it leaves the second core to the
-    environment or renderer (docs/BENCHMARKS.md)."""
+    the ops are small, and it leaves the second core to another environment or the renderer."""
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.lr) and self.lr > 0):
-            raise ValueError(f"TraineeConfig.lr must be a positive number, got {self.lr}")
+        if self.online_layers not in ONLINE_LAYERS:
+            raise ValueError(f"TraineeConfig.online_layers must be one of {ONLINE_LAYERS}, got {self.online_layers!r}")
+        if self.lr is not None and not (np.isfinite(self.lr) and self.lr > 0):
+            raise ValueError(f"TraineeConfig.lr must be a positive number or None, got {self.lr}")
         if self.replay_size < 0 or self.replay_capacity < self.replay_size:
             raise ValueError(f"TraineeConfig needs 0 ≤ replay_size ≤ replay_capacity, got "
                              f"{self.replay_size} and {self.replay_capacity}")
@@ -87,31 +96,35 @@ class TraineeConfig:
             raise ValueError(f"TraineeConfig.reg_weight must be ≥ 0, got {self.reg_weight}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
-        if self.online_layers not in ONLINE_LAYERS:
-            raise ValueError(f"TraineeConfig.online_layers must be one of {ONLINE_LAYERS}, got {self.online_layers!r}")
         if self.torch_threads is not None and self.torch_threads < 1:
             raise ValueError(f"TraineeConfig.torch_threads must be ≥ 1 or None, got {self.torch_threads}")
+
+    @property
+    def online_lr(self) -> float:
+        """The learning rate in use: ``lr``, or the default for ``online_layers``."""
+        return DEFAULT_LR[self.online_layers] if self.lr is None else float(self.lr)
 
 
 @dataclass(frozen=True)
 class ViewCache:
-    """Backbone features of a scene's views, made by :meth:`Trainee.prepare_views`.
+    """What the online layers need of a scene's views, made by :meth:`Trainee.prepare_views`.
 
-    It depends only on the frames and the (frozen) backbone, not on training: keep it for a scene
-    and reuse it across episodes and ``reset()``.
+    It depends only on the frames and the frozen layers, not on training: keep it for a scene and
+    reuse it across episodes and ``reset()``.
     """
 
-    features: torch.Tensor
-    """float32 ``[V, C, G, G]`` (channels-last in memory): the frozen backbone's output."""
     backbone_key: int
-    """Identity of the backbone that made it (a cache from another trainee is refused)."""
-    context: torch.Tensor | None = None
-    """float32 ``[V, L, C]``: the frozen context block's per-cell output, with
-    ``online_layers = "cells"`` only (None otherwise)."""
+    """Identity of the trainee that made it (a cache from another trainee is refused)."""
+    features: torch.Tensor | None = None
+    """With ``online_layers = "all"``: float32 ``[V, C, G, G]`` (channels-last in memory), the
+    frozen backbone's output. None with "cells"."""
+    frozen: np.ndarray | None = None
+    """With ``online_layers = "cells"``: float32 ``[V, L, C]``, the frozen context block's per-cell
+    output (≈ 15 MB for a scene's 180 views). None with "all"."""
 
     @property
     def n_views(self) -> int:
-        return int(self.features.shape[0])
+        return int((self.features if self.frozen is None else self.frozen).shape[0])
 
 
 def check_frame(frame: np.ndarray, size: int, name: str = "frame") -> None:
@@ -175,11 +188,13 @@ class Trainee:
         self.backbone.eval().requires_grad_(False)
         self.head.train()
         self._cells_only = self.cfg.online_layers == "cells"
+        self._n_cells = dcfg.grid * dcfg.grid
+        self._cell_head: CellHead | None = None
         if self._cells_only:
-            self.head.ctx_dw.requires_grad_(False)
-            self.head.ctx_pw.requires_grad_(False)
+            self.head.requires_grad_(False)        # the numpy learner updates hidden/out in place
+            self._cell_head = CellHead(self.head.hidden, self.head.out, self.cfg.online_lr, self.cfg.reg_weight)
         self._base_head = [p.detach().clone() for p in self.head.parameters()]
-        self._backbone_key = id(self.backbone)
+        self._key = id(self)
         self.reset()
 
     # ----------------------------------------------------------------------------- episode state
@@ -187,10 +202,12 @@ class Trainee:
         """Back to the base model for a new episode: head weights, optimiser, replay, generator."""
         with torch.no_grad():
             for p, base in zip(self.head.parameters(), self._base_head):
-                p.copy_(base)
-        online = [p for p in self.head.parameters() if p.requires_grad]
-        self.optimizer = torch.optim.Adam(online, lr=self.cfg.lr, fused=True)
-        self._replay: deque[tuple[torch.Tensor, tuple]] = deque(maxlen=self.cfg.replay_capacity)
+                p.copy_(base)                      # in place: the numpy learner's views stay valid
+        if self._cell_head is not None:
+            self._cell_head.reset()
+        else:
+            self.optimizer = torch.optim.Adam(list(self.head.parameters()), lr=self.cfg.online_lr, fused=True)
+        self._replay: deque[tuple] = deque(maxlen=self.cfg.replay_capacity)
         self._rng = np.random.default_rng(self.cfg.seed if seed is None else seed)
         self.rounds = 0
 
@@ -199,58 +216,105 @@ class Trainee:
         return [p.detach().clone() for p in self.head.parameters()]
 
     # ------------------------------------------------------------------------------ features
-    def _features(self, frames: np.ndarray) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Backbone features and (``"cells"`` only) the frozen context, one frame at a time."""
+    def _features(self, frames: np.ndarray) -> ViewCache:
+        """What the online layers take for ``frames``, computed one frame at a time."""
         with torch.no_grad():
             feats = [self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))]
-            context = torch.cat([self.head.context(f) for f in feats]) if self._cells_only else None
-            return torch.cat(feats).contiguous(memory_format=torch.channels_last), context
-
-    def _online_input(self, cache: ViewCache, idx: torch.Tensor) -> torch.Tensor:
-        """What the online layers take for views ``idx``: features, or the cached context."""
-        return (cache.context if self._cells_only else cache.features).index_select(0, idx)
-
-    def _online(self, inputs: torch.Tensor) -> torch.Tensor:
-        return self.head.cells(inputs) if self._cells_only else self.head(inputs)
+            if self._cells_only:
+                frozen = torch.cat([self.head.context(f) for f in feats]).numpy()
+                return ViewCache(self._key, frozen=np.ascontiguousarray(frozen))
+            return ViewCache(self._key, features=torch.cat(feats).contiguous(memory_format=torch.channels_last))
 
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
-        """Backbone features of ``frames`` uint8 ``[V, N, N, 3]`` (and, with ``online_layers =
-        "cells"``, the frozen context block's output), once per scene."""
+        """The online layers' input for ``frames`` uint8 ``[V, N, N, 3]``, once per scene: the
+        backbone's features ("all"), or the frozen context block's output ("cells")."""
         check_frame(frames, self.cfg.detector.image_size, "frames")
         if frames.ndim != 4 or len(frames) == 0:
             raise ValueError(f"frames must have shape [V, N, N, 3] with V ≥ 1, got {frames.shape}")
-        feats, context = self._features(frames)
-        return ViewCache(feats, self._backbone_key, context)
+        return self._features(frames)
+
+    def subset(self, cache: ViewCache, view_indices, spare: int = 0) -> ViewCache:
+        """A cache of only the given views, in the given order, stored contiguously, plus ``spare``
+        empty slots at the end for :meth:`copy_view`: view ``i`` of the result is view
+        ``view_indices[i]`` of ``cache``. Scoring a fixed set of views many times (an episode's
+        reward views, and the current view in the spare slot) then copies nothing per call:
+        views ``0..m-1`` of a cache are read in place. Every view in order, without spare slots,
+        gives ``cache`` itself."""
+        self._check_cache(cache)
+        idx = self._indices(cache, view_indices)
+        if spare < 0:
+            raise ValueError(f"spare must be ≥ 0, got {spare}")
+        if not spare and len(idx) == cache.n_views and (idx == np.arange(cache.n_views)).all():
+            return cache
+        if self._cells_only:
+            block = np.zeros((len(idx) + spare, *cache.frozen.shape[1:]), np.float32)
+            block[:len(idx)] = cache.frozen[idx]
+            return ViewCache(self._key, frozen=block)
+        feats = cache.features
+        block = torch.zeros((len(idx) + spare, *feats.shape[1:])).contiguous(memory_format=torch.channels_last)
+        block[:len(idx)] = feats.index_select(0, torch.from_numpy(idx))
+        return ViewCache(self._key, features=block)
+
+    def copy_view(self, dst: ViewCache, slot: int, src: ViewCache, view_index: int) -> None:
+        """Put view ``view_index`` of ``src`` into view ``slot`` of ``dst`` (a :meth:`subset`)."""
+        self._check_cache(dst)
+        self._check_cache(src)
+        if not (0 <= slot < dst.n_views and 0 <= view_index < src.n_views):
+            raise ValueError(f"slot must be in 0..{dst.n_views - 1} and view_index in 0..{src.n_views - 1}, "
+                             f"got {slot} and {view_index}")
+        if self._cells_only:
+            dst.frozen[slot] = src.frozen[view_index]
+        else:
+            dst.features[slot] = src.features[view_index]
 
     def _check_cache(self, cache: ViewCache) -> None:
-        if not isinstance(cache, ViewCache) or cache.backbone_key != self._backbone_key \
-                or (cache.context is not None) != self._cells_only:
+        if not isinstance(cache, ViewCache) or cache.backbone_key != self._key:
             raise ValueError("cache was not made by this trainee's prepare_views")
 
-    def _indices(self, cache: ViewCache, view_indices) -> torch.Tensor:
+    def _indices(self, cache: ViewCache, view_indices) -> np.ndarray:
         idx = np.asarray(view_indices).reshape(-1)
         if idx.size and (not np.issubdtype(idx.dtype, np.integer) or idx.min() < 0 or idx.max() >= cache.n_views):
             raise ValueError(f"view indices must be integers in 0..{cache.n_views - 1}, got {view_indices!r}")
-        return torch.from_numpy(idx.astype(np.int64))
+        return idx.astype(np.int64)
+
+    def _inputs(self, cache: ViewCache, idx: np.ndarray):
+        """The online layers' input for views ``idx`` (no copy when ``idx`` is 0, 1, ..., m-1)."""
+        src = cache.frozen if self._cells_only else cache.features
+        if len(idx) and idx[0] == 0 and (np.diff(idx) == 1).all():
+            return src[:len(idx)]                  # views 0..m-1: read in place
+        return src[idx] if self._cells_only else src.index_select(0, torch.from_numpy(idx))
+
+    def _head_out(self, inputs) -> np.ndarray:
+        """The head's output ``[B, L, 5]`` (numpy) under the current weights."""
+        if self._cells_only:
+            b, n, c = inputs.shape
+            return self._cell_head.forward(inputs.reshape(b * n, c)).reshape(b, n, 5)
+        with torch.inference_mode():
+            return self.head(inputs).numpy()
 
     # ------------------------------------------------------------------------------ training
-    def _train_step(self, feat: torch.Tensor, box: np.ndarray) -> float:
-        # one labelled view = the online layers' input (features, or the frozen context) and its
-        # training targets (made once, reused by replay)
-        item = (feat, make_targets([box[None]], self.cfg.detector))
+    def _train_step(self, x, box: np.ndarray) -> float:
+        # one labelled view = the online layers' input and its training targets (made once,
+        # reused by the replay)
+        targets = make_targets([box[None]], self.cfg.detector)
+        item = (x, CellTargets.from_detector(targets, self._n_cells) if self._cells_only else targets)
         batch = [item]
         if self._replay and self.cfg.replay_size:
             n = min(self.cfg.replay_size, len(self._replay))
             batch += [self._replay[i] for i in self._rng.choice(len(self._replay), size=n, replace=False)]
-        feats = torch.cat([f for f, _ in batch])
-        targets = stack_targets([t for _, t in batch])
-        self.optimizer.zero_grad(set_to_none=True)
-        loss = detection_loss(self._online(feats), targets, self.cfg.reg_weight)
-        loss.backward()
-        self.optimizer.step()
+        if self._cells_only:
+            cells = np.concatenate([f for f, _ in batch]).reshape(-1, x.shape[-1])
+            loss = self._cell_head.train_step(cells, CellTargets.stack([t for _, t in batch], self._n_cells))
+        else:
+            self.optimizer.zero_grad(set_to_none=True)
+            out = self.head(torch.cat([f for f, _ in batch]))
+            loss_t = detection_loss(out, stack_targets([t for _, t in batch]), self.cfg.reg_weight)
+            loss_t.backward()
+            self.optimizer.step()
+            loss = float(loss_t.detach())
         self._replay.append(item)
         self.rounds += 1
-        return float(loss.detach())
+        return loss
 
     def train_round(self, frame: np.ndarray, box) -> float:
         """One training round on ``frame`` uint8 ``[N, N, 3]`` with the subject's ``box``
@@ -261,8 +325,7 @@ class Trainee:
         if frame.ndim != 3:
             raise ValueError(f"frame must have shape [{size}, {size}, 3], got {frame.shape}")
         b = check_box(box, size)
-        feats, context = self._features(frame[None])
-        return self._train_step(context if self._cells_only else feats, b)
+        return self._train_step(self._inputs(self._features(frame[None]), np.zeros(1, np.int64)), b)
 
     def train_round_cached(self, cache: ViewCache, view_index: int, box) -> float:
         """:meth:`train_round` on view ``view_index`` of a prepared scene (bit-identical)."""
@@ -271,15 +334,10 @@ class Trainee:
                 or not 0 <= view_index < cache.n_views:
             raise ValueError(f"view_index must be an integer in 0..{cache.n_views - 1}, got {view_index!r}")
         b = check_box(box, self.cfg.detector.image_size)
-        src = cache.context if self._cells_only else cache.features
+        src = cache.frozen if self._cells_only else cache.features
         return self._train_step(src[int(view_index):int(view_index) + 1], b)
 
     # ----------------------------------------------------------------------------- detection
-    def _detect_feats(self, inputs: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-        with torch.inference_mode():
-            boxes, scores = decode(self._online(inputs), self.cfg.detector)
-        return boxes.numpy(), scores.numpy()
-
     def detect(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Detections on one frame: boxes float32 ``[M, 4]`` (pixels) and scores float32 ``[M]``,
         best first (every local peak up to ``top_k``; the state draws those ≥ ``score_threshold``)."""
@@ -288,15 +346,22 @@ class Trainee:
             raise ValueError(f"frame must have shape [N, N, 3], got {frame.shape}")
         return self.detect_cached(self.prepare_views(frame[None]), [0])[0]
 
-    def detect_cached(self, cache: ViewCache, view_indices) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Detections on the given views of a prepared scene, one ``(boxes, scores)`` per view."""
+    def detect_dense_cached(self, cache: ViewCache, view_indices) -> tuple[np.ndarray, np.ndarray]:
+        """Detections on the given views of a prepared scene as fixed-size arrays: boxes float32
+        ``[B, K, 4]`` and scores ``[B, K]`` (``K = top_k``), each view's best first; a score of 0
+        marks an empty slot."""
         self._check_cache(cache)
         idx = self._indices(cache, view_indices)
+        k = min(self.cfg.detector.top_k, self._n_cells)
         if len(idx) == 0:
-            return []
-        boxes, scores = self._detect_feats(self._online_input(cache, idx))
+            return np.zeros((0, k, 4), np.float32), np.zeros((0, k), np.float32)
+        return decode_numpy(self._head_out(self._inputs(cache, idx)), self.cfg.detector)
+
+    def detect_cached(self, cache: ViewCache, view_indices) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Detections on the given views of a prepared scene, one ``(boxes, scores)`` per view."""
+        boxes, scores = self.detect_dense_cached(cache, view_indices)
         keep = scores > 0.0
-        return [(boxes[i][keep[i]], scores[i][keep[i]]) for i in range(len(idx))]
+        return [(boxes[i][keep[i]], scores[i][keep[i]]) for i in range(len(scores))]
 
     # ------------------------------------------------------------------------------------ AP
     def average_precision(self, frames: np.ndarray, gt_boxes: np.ndarray) -> float:
@@ -307,12 +372,9 @@ class Trainee:
 
     def average_precision_cached(self, cache: ViewCache, view_indices, gt_boxes: np.ndarray) -> float:
         """AP@0.5 over the given views of a prepared scene (``gt_boxes`` one row per index)."""
-        self._check_cache(cache)
         idx = self._indices(cache, view_indices)
         gt = np.asarray(gt_boxes, dtype=np.float64)
         if gt.shape != (len(idx), 4):
             raise ValueError(f"gt_boxes must have shape [{len(idx)}, 4], got {gt.shape}")
-        boxes, scores = self._detect_feats(self._online_input(cache, idx))
-        keep = scores > 0.0
-        view_ids = np.broadcast_to(np.arange(len(idx))[:, None], scores.shape)
-        return average_precision_flat(boxes[keep], scores[keep], view_ids[keep], gt)
+        boxes, scores = self.detect_dense_cached(cache, idx)
+        return average_precision_dense(boxes, scores, gt)

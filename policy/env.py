@@ -57,7 +57,7 @@ from gymnasium import spaces
 from flight.geometry import DiskConfig
 from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, PLATFORMS, REQUEST, RIGHT, STAY,
                            TimingConfig, step_time_s)
-from perception.metrics import average_precision
+from perception.metrics import average_precision_dense
 from perception.tracker import Tracker, TrackerConfig
 from perception.trainee import Trainee, TraineeConfig
 from policy.reward import RewardConfig, step_reward
@@ -195,7 +195,9 @@ class CuriosityEnv(gym.Env):
         self.k, self.j = self.cfg.disk.n_orbits - 1, 0
         self.track_box = None
         self.steps, self.clicks, self.t_elapsed = 0, 0, 0.0
-        self._reward_set = set(self.reward_views.tolist())
+        self._reward_rows = {int(v): i for i, v in enumerate(self.reward_views)}
+        self._reward_cache = self.trainee.subset(self.cache, self.reward_views, spare=1)
+        self._reward_gt = self.views.box[self.reward_views]
         self.p0 = self.ap = self._score()
         self.scene_seed = scene_seed
         info = {"ap": self.ap, "p0": self.p0, "t_elapsed": 0.0, "clicks": 0, "tracking": False,
@@ -209,30 +211,38 @@ class CuriosityEnv(gym.Env):
     def _score(self) -> float:
         """AP over the reward views under the current weights, and the detections that came with it.
 
-        One head pass scores the reward views and the current view together; the detections are
-        kept until the next training round changes the weights (a step without a round cannot
-        change AP or detections, so nothing is recomputed then)."""
+        The reward views' inputs are gathered once per episode (``Trainee.subset``, with a spare
+        slot that takes the current view when it is not one of them); the detections are kept until the next
+        training round changes the weights (a step without a round cannot change AP or
+        detections, so nothing is recomputed then)."""
         t0 = time.perf_counter()
-        views = self.reward_views if self.view_index in self._reward_set else \
-            np.append(self.reward_views, self.view_index)
-        dets = self.trainee.detect_cached(self.cache, views)
-        self._dets = dict(zip(views.tolist(), dets))
         n = len(self.reward_views)
-        ap = average_precision([d[0] for d in dets[:n]], [d[1] for d in dets[:n]],
-                               self.views.box[self.reward_views])
+        rows = self._reward_rows.copy()
+        if self.view_index not in rows:        # the current view rides along in the spare slot
+            self.trainee.copy_view(self._reward_cache, n, self.cache, self.view_index)
+            rows[self.view_index] = n
+        boxes, scores = self.trainee.detect_dense_cached(self._reward_cache, np.arange(len(rows)))
+        self._dets = (rows, boxes, scores)
+        ap = average_precision_dense(boxes[:n], scores[:n], self._reward_gt)
         self.profile_s["trainee_ap"] += time.perf_counter() - t0
         return float(ap)
 
     def _detections(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.view_index not in self._dets:
+        """The current view's detections (boxes ``[M, 4]``, scores ``[M]``, best first)."""
+        rows, boxes, scores = self._dets
+        if self.view_index not in rows:        # a step without training moved to a new view
             t0 = time.perf_counter()
-            (self._dets[self.view_index],) = self.trainee.detect_cached(self.cache, [self.view_index])
+            b, s = self.trainee.detect_dense_cached(self.cache, [self.view_index])
+            rows[self.view_index] = len(scores)
+            self._dets = (rows, boxes, scores) = (rows, np.concatenate([boxes, b]), np.concatenate([scores, s]))
             self.profile_s["trainee_detect"] += time.perf_counter() - t0
-        return self._dets[self.view_index]
+        i = rows[self.view_index]
+        keep = scores[i] > 0.0
+        return boxes[i][keep], scores[i][keep]
 
-    def _train(self, box) -> None:
+    def _train(self, view_index: int, box) -> None:
         t0 = time.perf_counter()
-        self.trainee.train_round_cached(self.cache, self.view_index, box)
+        self.trainee.train_round_cached(self.cache, view_index, box)
         self.profile_s["trainee_train"] += time.perf_counter() - t0
 
     # -- Algorithm 1, one action-step --------------------------------------------------------------
@@ -242,22 +252,18 @@ class CuriosityEnv(gym.Env):
         action = int(action)
         disk = self.cfg.disk
         r_m = disk.radius_m(self.k)
-        trained, annotated = False, True
+        here = self.view_index
+        # what this step trains on (Algorithm 1): the operator's box on a request, else the tracked box
+        train_box, start_box, annotated = None, None, True
         if action == REQUEST:
             self.clicks += 1
-            gt = self.views.box[self.view_index]
-            annotated = bool(self.views.visible[self.view_index])
+            annotated = bool(self.views.visible[here])
             if annotated:
-                self._train(gt)
-                trained = True
-                self._tracker_call(self.tracker.init, self.views.rgb[self.view_index], gt)
-                self.track_box = gt.copy()
+                train_box = start_box = self.views.box[here].copy()
             else:
                 self.track_box = None          # the operator said there is nothing to annotate
-                self.tracker.reset()
         elif self.track_box is not None:      # stay or move: train on the tracked current view
-            self._train(self.track_box)
-            trained = True
+            train_box = self.track_box
         if action == LEFT:
             self.j = (self.j + 1) % disk.n_angles
         elif action == RIGHT:
@@ -266,9 +272,14 @@ class CuriosityEnv(gym.Env):
             self.k -= 1
         elif action == BACKWARD and self.k < disk.n_orbits - 1:
             self.k += 1
-        if self.track_box is not None:         # updateTracker(v_{i+1})
-            self.track_box = self._tracker_call(self.tracker.update, self.views.rgb[self.view_index])
-
+        trained = train_box is not None
+        if trained:
+            self._train(here, train_box)
+        # startTracker on a request, then updateTracker(v_{i+1}) (Algorithm 1, last line)
+        if start_box is not None or (action != REQUEST and self.track_box is not None):
+            self.track_box = self._track(here, start_box, self.view_index)
+        else:
+            self.tracker.reset()
         t_i = step_time_s(self.timing, action, r_m=r_m, dr_m=disk.dr_m, dalpha_deg=disk.dalpha_deg,
                           trained=trained, annotated=annotated)
         ap_prev = self.ap
@@ -289,11 +300,15 @@ class CuriosityEnv(gym.Env):
                 "action_name": ACTION_NAMES[action], **terms.as_dict()}
         return self._obs(), float(terms.total), terminated, truncated, info
 
-    def _tracker_call(self, fn, *args):
+    def _track(self, start_view: int, start_box, new_view: int):
+        """startTracker (when ``start_box`` is given) on ``start_view``, then updateTracker on
+        ``new_view``: the new tracked box, or None when the tracker gives up."""
         t0 = time.perf_counter()
-        out = fn(*args)
+        if start_box is not None:
+            self.tracker.init(self.views.rgb[start_view], start_box)
+        box = self.tracker.update(self.views.rgb[new_view])
         self.profile_s["tracker"] += time.perf_counter() - t0
-        return out
+        return box
 
     def _obs(self) -> dict:
         boxes, scores = self._detections()

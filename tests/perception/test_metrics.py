@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.metrics import average_precision, average_precision_flat, box_iou
+from perception.metrics import average_precision, average_precision_dense, average_precision_flat, box_iou
 from tests.perception.coco_reference import coco_ap50
 
 
@@ -73,6 +73,39 @@ def test_flat_form_equals_per_view_form():
     ids = np.repeat(np.arange(len(boxes)), [len(s) for s in scores])
     flat = average_precision_flat(np.concatenate(boxes), np.concatenate(scores), ids, gt)
     assert flat == average_precision(boxes, scores, gt)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_dense_form_equals_cocoeval_with_empty_slots_anywhere(seed):
+    """The detector's layout: K slots per view, score 0 = empty, slots in any order."""
+    rng = np.random.default_rng(1000 + seed)
+    boxes, scores, gt = _random_case(rng)
+    boxes = [b[s > 0] for b, s in zip(boxes, scores)]       # a score of 0 means "empty" here
+    scores = [s[s > 0] for s in scores]
+    k = max(len(s) for s in scores) + 3
+    dense_b = np.zeros((len(gt), k, 4), np.float32)
+    dense_s = np.zeros((len(gt), k), np.float32)
+    for v, (b, s) in enumerate(zip(boxes, scores)):
+        slots = np.sort(rng.choice(k, len(s), replace=False))   # keeps the given order for ties
+        dense_b[v, slots], dense_s[v, slots] = b, s
+    ours = average_precision_dense(dense_b, dense_s, gt)
+    assert ours == pytest.approx(coco_ap50(boxes, scores, gt), abs=1e-6)
+    assert ours == pytest.approx(average_precision(boxes, scores, gt), abs=1e-12)
+
+
+def test_dense_form_refuses_bad_input():
+    gt = np.array([[10, 10, 20, 20]], np.float32)
+    with pytest.raises(ValueError, match=r"\[V, K, 4\]"):
+        average_precision_dense(np.zeros((1, 4)), np.ones(1), gt)
+    with pytest.raises(ValueError, match="rows for"):
+        average_precision_dense(np.zeros((2, 1, 4)), np.ones((2, 1)), gt)
+    with pytest.raises(ValueError, match="finite"):
+        average_precision_dense(np.full((1, 1, 4), np.nan), np.ones((1, 1)), gt)
+    with pytest.raises(ValueError, match="x2 < x1"):
+        average_precision_dense(np.array([[[5, 5, 1, 9]]]), np.ones((1, 1)), gt)
+    with pytest.raises(ValueError, match="no view has a ground-truth box"):
+        average_precision_dense(np.zeros((1, 1, 4)), np.zeros((1, 1)), np.full((1, 4), np.nan))
+    assert average_precision_dense(np.zeros((1, 2, 4)), np.zeros((1, 2)), gt) == 0.0
 
 
 def test_bad_inputs_raise_naming_the_problem():

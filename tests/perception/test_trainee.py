@@ -33,8 +33,9 @@ def _same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
     return len(a) == len(b) and all(torch.equal(x, y) for x, y in zip(a, b))
 
 
-def test_training_round_changes_the_head_and_reset_restores_it_bit_exactly():
-    t = _random_trainee()
+@pytest.mark.parametrize("online_layers", ["all", "cells"])
+def test_training_round_changes_the_head_and_reset_restores_it_bit_exactly(online_layers):
+    t = _random_trainee(online_layers=online_layers)
     frames, boxes = _frames(6)
     base = t.head_state()
     backbone_before = [p.detach().clone() for p in t.backbone.parameters()]
@@ -42,7 +43,9 @@ def test_training_round_changes_the_head_and_reset_restores_it_bit_exactly():
     trained = t.head_state()
     assert all(np.isfinite(losses))
     assert not _same(base, trained)
-    assert all(not torch.equal(a, b) for a, b in zip(base, trained))
+    online = slice(None) if online_layers == "all" else slice(4, None)   # "cells": hidden and out only
+    assert all(not torch.equal(a, b) for a, b in zip(base[online], trained[online]))
+    assert all(torch.equal(a, b) for a, b in zip(base[:4], trained[:4])) == (online_layers == "cells")
     assert _same(backbone_before, [p.detach() for p in t.backbone.parameters()])  # frozen
     t.reset()
     assert _same(base, t.head_state())
@@ -179,3 +182,33 @@ def test_bad_detector_config_raises():
         DetectorConfig(image_size=30)
     with pytest.raises(ValueError, match="top_k"):
         DetectorConfig(top_k=0)
+
+
+@pytest.mark.parametrize("online_layers", ["all", "cells"])
+def test_a_subset_cache_detects_and_trains_like_the_views_it_holds(online_layers):
+    frames, boxes = _frames(9)
+    t = _random_trainee(online_layers=online_layers)
+    cache = t.prepare_views(frames)
+    assert t.subset(cache, np.arange(9)) is cache
+    views = np.array([7, 2, 4])
+    sub = t.subset(cache, views)
+    assert sub.n_views == 3
+    t.train_round_cached(cache, 4, boxes[4])
+    b_sub, s_sub = t.detect_dense_cached(sub, np.arange(3))
+    b_all, s_all = t.detect_dense_cached(cache, views)
+    np.testing.assert_array_equal(b_sub, b_all)
+    np.testing.assert_array_equal(s_sub, s_all)
+    gt = boxes[views]
+    assert t.average_precision_cached(sub, np.arange(3), gt) == t.average_precision_cached(cache, views, gt)
+    with pytest.raises(ValueError, match="view indices"):
+        t.subset(cache, [9])
+    # a spare slot takes any view of the scene; the first m views are scored in place
+    spare = t.subset(cache, views, spare=1)
+    assert spare.n_views == 4
+    t.copy_view(spare, 3, cache, 8)
+    b_sp, s_sp = t.detect_dense_cached(spare, np.arange(4))
+    b_ref, s_ref = t.detect_dense_cached(cache, [7, 2, 4, 8])
+    np.testing.assert_array_equal(b_sp, b_ref)
+    np.testing.assert_array_equal(s_sp, s_ref)
+    with pytest.raises(ValueError, match="slot"):
+        t.copy_view(spare, 4, cache, 0)

@@ -1,0 +1,97 @@
+"""The hand-written per-cell learner against torch: same loss, same gradient, same Adam trajectory.
+
+The reference is the torch formulation the pre-training uses: ``Head.cells`` under autograd,
+``detection_loss`` and ``torch.optim.Adam``. The two sum in different orders, so they agree to
+float rounding, not bit for bit.
+"""
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from perception.cellhead import CellHead, CellTargets
+from perception.detector import DetectorConfig, Head, detection_loss, make_targets
+
+CFG = DetectorConfig()
+L = CFG.grid * CFG.grid
+
+
+def _batch(rng, n_views=4, ignore=False):
+    boxes = []
+    for _ in range(n_views):
+        x1, y1 = rng.uniform(0, 50, 2)
+        boxes.append(np.array([[x1, y1, x1 + rng.uniform(8, 34), y1 + rng.uniform(8, 34)]]))
+    ign = [np.array([[10.0, 10.0, 30.0, 40.0]])] * n_views if ignore else None
+    targets = make_targets(boxes, CFG, ign)
+    x = torch.randn(n_views, L, CFG.feat_channels, generator=torch.Generator().manual_seed(int(rng.integers(1e9))))
+    return torch.relu(x), targets
+
+
+def _heads(seed=0):
+    torch.manual_seed(seed)
+    ref = Head(CFG)
+    return ref, copy.deepcopy(ref)
+
+
+@pytest.mark.parametrize("ignore", [False, True])
+def test_loss_and_gradient_match_torch_autograd(ignore):
+    rng = np.random.default_rng(1)
+    x, targets = _batch(rng, ignore=ignore)
+    ref, mine = _heads()
+    loss_ref = detection_loss(ref.cells(x), targets, reg_weight=0.7)
+    loss_ref.backward()
+    cell = CellHead(mine.hidden, mine.out, lr=1e-2, reg_weight=0.7)
+    loss, grads = cell.loss_and_grads(x.reshape(-1, x.shape[-1]).numpy(), CellTargets.from_detector(targets, L))
+    assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-5)
+    for g, p in zip(grads, (ref.hidden.weight, ref.hidden.bias, ref.out.weight, ref.out.bias)):
+        np.testing.assert_allclose(g, p.grad.numpy(), rtol=1e-4, atol=1e-6)
+
+
+def test_forward_matches_the_module():
+    rng = np.random.default_rng(2)
+    x, _ = _batch(rng, n_views=3)
+    ref, mine = _heads(3)
+    cell = CellHead(mine.hidden, mine.out, lr=1e-2)
+    with torch.no_grad():
+        expect = ref.cells(x).reshape(-1, 5).numpy()
+    np.testing.assert_allclose(cell.forward(x.reshape(-1, x.shape[-1]).numpy()), expect, rtol=1e-5, atol=1e-5)
+
+
+def test_twenty_adam_steps_follow_torch_adam_and_write_into_the_module():
+    rng = np.random.default_rng(3)
+    ref, mine = _heads(4)
+    opt = torch.optim.Adam(list(ref.hidden.parameters()) + list(ref.out.parameters()), lr=1e-2)
+    cell = CellHead(mine.hidden, mine.out, lr=1e-2)
+    before = mine.hidden.weight.detach().clone()
+    for _ in range(20):
+        x, targets = _batch(rng)
+        opt.zero_grad()
+        loss_ref = detection_loss(ref.cells(x), targets)
+        loss_ref.backward()
+        opt.step()
+        loss = cell.train_step(x.reshape(-1, x.shape[-1]).numpy(), CellTargets.from_detector(targets, L))
+        assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-3)
+    assert not torch.equal(before, mine.hidden.weight)        # the module's own tensor moved
+    for a, b in zip((mine.hidden.weight, mine.hidden.bias, mine.out.weight, mine.out.bias),
+                    (ref.hidden.weight, ref.hidden.bias, ref.out.weight, ref.out.bias)):
+        np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), atol=2e-4)
+    assert cell.steps == 20
+    cell.reset()
+    assert cell.steps == 0 and all(not m.any() for m in cell._m)
+
+
+def test_stacked_targets_equal_targets_made_for_the_whole_batch():
+
+    boxes = [np.array([[5.0, 6.0, 30.0, 40.0]]), np.array([[40.0, 20.0, 60.0, 50.0]])]
+    whole = CellTargets.from_detector(make_targets(boxes, CFG), L)
+    parts = CellTargets.stack([CellTargets.from_detector(make_targets([b], CFG), L) for b in boxes], L)
+    for field in ("heat", "reg_rows", "reg"):
+        np.testing.assert_array_equal(getattr(whole, field), getattr(parts, field))
+    assert whole.n_obj == parts.n_obj == 2
+
+
+def test_float64_layers_are_refused():
+    head = Head(CFG).double()
+    with pytest.raises(ValueError, match="float32"):
+        CellHead(head.hidden, head.out, lr=1e-2)
