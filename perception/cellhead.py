@@ -2,12 +2,12 @@
 
 With ``TraineeConfig.online_layers = "cells"`` only the head's two per-cell layers train in
 flight (``hidden`` C → H, ReLU, ``out`` H → 5), on inputs that are fixed per scene (the frozen
-context block's output). Run through torch, such a round is mostly framework overhead: autograd
-over a dozen small ops, the optimiser's bookkeeping, and torch's matrix product, which on these
-skinny shapes (13,230 × 48 by 48 × 48) is about half as fast as numpy's OpenBLAS here
-(docs/BENCHMARKS.md). So this module does the same arithmetic directly:
+context block's output). Run through torch, such a round is mostly framework overhead (autograd
+over a dozen small ops, the optimiser's bookkeeping), so this module does the same arithmetic
+directly, with numpy's matrix products (OpenBLAS, which uses both cores on the big ones):
 
-* **forward** ``out = relu(x W₁ᵀ + b₁) W₂ᵀ + b₂`` on cells ``x`` ``[N, C]``;
+* **forward** ``out = relu(x W₁ᵀ + b₁) W₂ᵀ + b₂`` on cells ``x`` ``[N, C]`` (b₁ folded into W₁ as
+  a last column, the cells given with a column of ones);
 * **loss** exactly :func:`perception.detector.detection_loss`: CenterNet's penalty-reduced focal
   loss on the objectness logit ``l`` (α = 2, β = 4), summed and divided by the number of objects,
   plus ``reg_weight`` times the L1 loss of offset and log-size averaged over the regression cells;
@@ -17,13 +17,14 @@ skinny shapes (13,230 × 48 by 48 × 48) is about half as fast as numpy's OpenBL
   the L1 term's is ``sign(o − t)`` (0 at 0, as torch's);
   then the usual backpropagation through the two layers (ReLU passes where its input is > 0);
 * **Adam** as ``torch.optim.Adam`` with its defaults (β 0.9, 0.999, ε 1e-8, no weight decay):
-  ``p ← p − lr/(1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε)``.
+  ``p ← p − lr/(1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε)`` (torch's fused Adam fed these gradients
+  was slower: its per-step overhead exceeds these 2,600 parameters' arithmetic).
 
 ``tests/perception/test_cellhead.py`` checks the loss, the gradient and twenty Adam steps against
 torch's autograd and optimiser (to float rounding: the two sum in different orders).
 
-The parameters are numpy *views* of the torch module's parameters, updated in place, so the
-``Head`` module always holds the current weights.
+The module's parameters always hold the current weights, so the ``Head`` can be saved or run
+through torch at any time.
 """
 from __future__ import annotations
 
@@ -54,12 +55,14 @@ class CellTargets:
 
     @staticmethod
     def from_detector(targets: tuple, n_cells: int) -> "CellTargets":
-        """From :func:`perception.detector.make_targets`'s tuple (torch tensors) for one batch."""
-        heat, batch_idx, cell_idx, reg, n_obj, weight = targets
-        return CellTargets(heat.numpy().reshape(-1).astype(np.float32, copy=False),
-                           (batch_idx.numpy() * n_cells + cell_idx.numpy()).astype(np.int64),
-                           reg.numpy().astype(np.float32, copy=False), int(n_obj),
-                           None if weight is None else weight.numpy().reshape(-1).astype(np.float32, copy=False))
+        """From the tuple of :func:`perception.detector.make_targets` (torch tensors) or
+        :func:`~perception.detector.make_targets_numpy` for one batch."""
+        heat, batch_idx, cell_idx, reg, n_obj, weight = (
+            t.numpy() if isinstance(t, torch.Tensor) else t for t in targets)
+        return CellTargets(heat.reshape(-1).astype(np.float32, copy=False),
+                           (batch_idx * n_cells + cell_idx).astype(np.int64),
+                           reg.astype(np.float32, copy=False), int(n_obj),
+                           None if weight is None else weight.reshape(-1).astype(np.float32, copy=False))
 
     @staticmethod
     def stack(items: list["CellTargets"], n_cells: int) -> "CellTargets":
@@ -82,44 +85,74 @@ def _log_sigmoid(x: np.ndarray) -> np.ndarray:
     return -np.logaddexp(np.float32(0.0), -x)
 
 
+def with_ones(x: np.ndarray) -> np.ndarray:
+    """Cells ``[..., C]`` → ``[..., C + 1]`` with a last column of ones: the layout the learner
+    takes, so that the hidden layer's bias rides in its matrix product (one pass fewer over the
+    13,230 × 48 activations of an AP pass)."""
+    out = np.empty((*x.shape[:-1], x.shape[-1] + 1), np.float32)
+    out[..., :-1] = x
+    out[..., -1] = 1.0
+    return out
+
+
 class CellHead:
     """``hidden`` and ``out`` of a :class:`perception.detector.Head`, trained by hand-written Adam.
 
-    ``lr`` is Adam's step size; ``reg_weight`` the weight of the regression loss (as in
-    ``detection_loss``). :meth:`reset` zeroes the optimiser state; the weights themselves are the
-    module's (reset them there).
+    Inputs are cells with a column of ones appended (:func:`with_ones`): the hidden layer is one
+    matrix ``[H, C + 1]``, its bias the last column. ``lr`` is Adam's step size; ``reg_weight``
+    the weight of the regression loss (as in ``detection_loss``). The module's parameters always
+    hold the current weights (``out`` is updated in place, ``hidden`` copied back after each
+    step). :meth:`reset` reloads the weights from the module (reset them there first) and
+    zeroes the optimiser state.
     """
 
     def __init__(self, hidden: nn.Linear, out: nn.Linear, lr: float, reg_weight: float = 1.0):
-        self.params = [p.detach().numpy() for p in (hidden.weight, hidden.bias, out.weight, out.bias)]
-        if any(p.dtype != np.float32 for p in self.params):
+        self._hidden_w, self._hidden_b, w2, b2 = (p.detach().numpy() for p in
+                                                  (hidden.weight, hidden.bias, out.weight, out.bias))
+        if any(p.dtype != np.float32 for p in (self._hidden_w, self._hidden_b, w2, b2)):
             raise ValueError("CellHead needs float32 layers")
-        self._b1_t = hidden.bias.detach()               # the same memory as params[1]
+        self.w1 = np.empty((self._hidden_w.shape[0], self._hidden_w.shape[1] + 1), np.float32)
+        self.params = [self.w1, w2, b2]
+        """What Adam updates: the hidden matrix with its bias column, ``out``'s weight and bias
+        (numpy views of the module's tensors)."""
         self.lr, self.reg_weight = float(lr), float(reg_weight)
         self.reset()
 
     def reset(self) -> None:
-        """Forget the optimiser state (moments and step count)."""
+        """Take the module's current weights and forget the optimiser state (moments, step count)."""
+        self.w1[:, :-1] = self._hidden_w
+        self.w1[:, -1] = self._hidden_b
         self._m = [np.zeros_like(p) for p in self.params]
         self._v = [np.zeros_like(p) for p in self.params]
         self.steps = 0
 
     # -------------------------------------------------------------------------------- forward
+    def hidden(self, x: np.ndarray) -> np.ndarray:
+        """Cells ``x`` float32 ``[N, C + 1]`` (with ones) → the hidden activations ``[N, H]``."""
+        h = x @ self.w1.T
+        torch.from_numpy(h).relu_()     # in place, on the same memory: numpy's maximum is ~8x slower here
+        return h
+
+    def objectness(self, h: np.ndarray) -> np.ndarray:
+        """Hidden activations ``[N, H]`` → objectness logits ``[N]`` (the first output alone)."""
+        return h @ self.params[1][0] + self.params[2][0]
+
+    def regression(self, h: np.ndarray) -> np.ndarray:
+        """Hidden activations ``[N, H]`` → offset x, y, log w, log h ``[N, 4]`` (the other outputs)."""
+        return h @ self.params[1][1:].T + self.params[2][1:]
+
     def forward(self, x: np.ndarray) -> np.ndarray:
-        """Cells ``x`` float32 ``[N, C]`` → ``[N, 5]`` (objectness logit, offset x, y, log w, log h)."""
-        w1, b1, w2, b2 = self.params
-        h = x @ w1.T
-        torch.from_numpy(h).add_(self._b1_t).relu_()   # in place, on the same memory: numpy's
-        out = h @ w2.T                                 # maximum is ~8x slower than torch's relu here
-        out += b2
+        """Cells ``x`` ``[N, C + 1]`` → ``[N, 5]`` (objectness logit, offset x, y, log w, log h)."""
+        out = self.hidden(x) @ self.params[1].T
+        out += self.params[2]
         return out
 
     # ------------------------------------------------------------------------------- training
     def loss_and_grads(self, x: np.ndarray, t: CellTargets) -> tuple[float, list[np.ndarray]]:
-        """The detection loss on cells ``x`` ``[N, C]`` and its gradient for each parameter."""
-        w1, b1, w2, b2 = self.params
-        h = x @ w1.T
-        torch.from_numpy(h).add_(self._b1_t).relu_()   # h > 0 exactly where the pre-activation is
+        """The detection loss on cells ``x`` ``[N, C + 1]`` and its gradient for each of
+        :attr:`params`."""
+        w1, w2, b2 = self.params
+        h = self.hidden(x)
         out = h @ w2.T
         out += b2
         logit = out[:, 0]
@@ -130,23 +163,28 @@ class CellHead:
         w_neg = (1.0 - t.heat) ** 4
         if t.neg_weight is not None:
             w_neg = w_neg * t.neg_weight
-        w_neg = np.where(pos, np.float32(0.0), w_neg)
+        w_neg[pos] = 0.0
         n_obj = max(t.n_obj, 1)
-        loss = -(np.where(pos, q * q * log_p, 0.0).sum() + (w_neg * p * p * log_q).sum()) / n_obj
-        d_logit = np.where(pos, -q * q * (q - 2.0 * p * log_p), w_neg * (p * p * p - 2.0 * p * p * q * log_q)) / n_obj
+        pos_term = q * q
+        d_pos = -pos_term * (q - 2.0 * p * log_p)
+        pos_term *= log_p
+        p2 = p * p
+        loss = -(pos_term[pos].sum() + (w_neg * p2 * log_q).sum()) / n_obj
+        d_logit = w_neg * p2 * (p - 2.0 * q * log_q)
+        d_logit[pos] = d_pos[pos]
         d_out = np.zeros_like(out)
-        d_out[:, 0] = d_logit
+        d_out[:, 0] = d_logit / n_obj
         if len(t.reg_rows):
             diff = out[t.reg_rows, 1:] - t.reg
             loss = loss + self.reg_weight * np.abs(diff).sum() / len(t.reg_rows)
             np.add.at(d_out[:, 1:], t.reg_rows, np.sign(diff) * np.float32(self.reg_weight / len(t.reg_rows)))
         d_h = d_out @ w2
         d_h *= h > 0.0
-        grads = [d_h.T @ x, d_h.sum(axis=0), d_out.T @ h, d_out.sum(axis=0)]
+        grads = [d_h.T @ x, d_out.T @ h, d_out.sum(axis=0)]
         return float(loss), [g.astype(np.float32, copy=False) for g in grads]
 
     def train_step(self, x: np.ndarray, t: CellTargets) -> float:
-        """One Adam step on the loss over cells ``x``; returns the loss before the step."""
+        """One Adam step on the loss over cells ``x`` ``[N, C + 1]``; returns the loss before the step."""
         loss, grads = self.loss_and_grads(x, t)
         self.steps += 1
         c1 = 1.0 - BETA1 ** self.steps
@@ -159,5 +197,7 @@ class CellHead:
             v += np.float32(1.0 - BETA2) * g * g
             denom = np.sqrt(v) / np.float32(c2_sqrt)
             denom += np.float32(EPS)
-            p -= step_size * m / denom      # in place: the torch module sees the new weights
+            p -= step_size * m / denom
+        self._hidden_w[:] = self.w1[:, :-1]          # the module sees the new weights
+        self._hidden_b[:] = self.w1[:, -1]
         return loss

@@ -179,22 +179,41 @@ def decode_numpy(o: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, np.nda
     Only cells that are the maximum of their 3 × 3 neighbourhood are candidates; the others get
     score 0 and sort last (a view always yields ``top_k`` rows; callers drop zero scores).
     It runs in numpy (small arrays: torch's per-call overhead and its padded max-pool would
-    dominate); it matches the torch formulation to float rounding.
+    dominate); it matches the torch formulation to float rounding. In two halves, so that a
+    caller can compute the regression outputs at the ``K`` peaks only: :func:`peak_cells`, then
+    :func:`peak_boxes`.
     """
-    b, g = o.shape[0], cfg.grid
+    idx, scores = peak_cells(o[:, :, 0], cfg)
+    return peak_boxes(idx, scores, np.take_along_axis(o[:, :, 1:], idx[:, :, None], axis=1), cfg)
+
+
+def peak_cells(logits: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Objectness logits ``[B, L]`` → the ``K`` best local peaks per view: flat cell indices
+    ``[B, K]`` (int64) and their sigmoid scores ``[B, K]`` (0 where a view has fewer peaks).
+    Ties keep the lower cell index first."""
+    b, g = logits.shape[0], cfg.grid
     k = min(cfg.top_k, g * g)
     # 3 × 3 maximum of the logits (the sigmoid is monotone: same peaks, and it is then needed
     # only for the k kept), separably, on a -inf border (what max_pool2d's padding does)
     hp = np.full((b, g + 2, g + 2), -np.inf, np.float32)
-    hp[:, 1:-1, 1:-1] = o[:, :, 0].reshape(b, g, g)
+    hp[:, 1:-1, 1:-1] = logits.reshape(b, g, g)
     logit = hp[:, 1:-1, 1:-1]
     rows = np.maximum(np.maximum(hp[:, :, :-2], hp[:, :, 1:-1]), hp[:, :, 2:])
     local_max = np.maximum(np.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
     peaks = np.where(local_max == logit, logit, np.float32(-np.inf)).reshape(b, -1)
     idx = np.argsort(-peaks, axis=1, kind="stable")[:, :k]
     top = np.take_along_axis(peaks, idx, axis=1)
-    scores = np.where(np.isfinite(top), 1.0 / (1.0 + np.exp(-top)), 0.0).astype(np.float32)
-    reg = np.take_along_axis(o[:, :, 1:], idx[:, :, None], axis=1)
+    with np.errstate(over="ignore"):
+        scores = np.where(np.isfinite(top), 1.0 / (1.0 + np.exp(-top)), 0.0).astype(np.float32)
+    return idx, scores
+
+
+def peak_boxes(idx: np.ndarray, scores: np.ndarray, reg: np.ndarray,
+               cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The peaks of :func:`peak_cells` and the regression outputs at them ``[B, K, 4]`` (offset
+    x, y; log w, log h) → boxes ``[B, K, 4]`` (pixels, clipped) and the scores after duplicate
+    suppression."""
+    g = cfg.grid
     cy = (idx // g).astype(np.float32) + np.float32(0.5) + reg[..., 1]
     cx = (idx % g).astype(np.float32) + np.float32(0.5) + reg[..., 0]
     half = np.float32(0.5) * np.exp(np.clip(reg[..., 2:4], -4.0, 4.0))
@@ -242,10 +261,23 @@ def make_targets(boxes_per_image: list[np.ndarray], cfg: DetectorConfig,
     from that cell x, y; log w, log h; in cells); the number of objects; and a
     negative-loss weight ``[B, L]`` that is 0 on cells whose centre lies inside an ``ignore`` box
     (None without ignore boxes): objects that are neither positives nor background.
+    (:func:`make_targets_numpy` as torch tensors.)
     """
+    heat, batch_idx, cell_idx, reg, n_obj, weight = make_targets_numpy(boxes_per_image, cfg, ignore_per_image,
+                                                                       reg_radius)
+    return (torch.from_numpy(heat), torch.from_numpy(batch_idx), torch.from_numpy(cell_idx), torch.from_numpy(reg),
+            n_obj, None if weight is None else torch.from_numpy(weight))
+
+
+def make_targets_numpy(boxes_per_image: list[np.ndarray], cfg: DetectorConfig,
+                       ignore_per_image: list[np.ndarray] | None = None,
+                       reg_radius: int = REG_RADIUS) -> tuple:
+    """:func:`make_targets` in numpy: heat float32 ``[B, L]``, batch and cell indices int64
+    ``[n]``, regression targets float32 ``[n, 4]``, the number of objects, the weight or None."""
     g, s = cfg.grid, float(cfg.stride)
     heat = np.zeros((len(boxes_per_image), g, g), np.float32)
     ys, xs = np.mgrid[0:g, 0:g].astype(np.float32) + 0.5
+    span = np.arange(-reg_radius, reg_radius + 1)
     batch_idx, cell_idx, reg = [], [], []
     n_obj = 0
     for i, boxes in enumerate(boxes_per_image):
@@ -259,21 +291,22 @@ def make_targets(boxes_per_image: list[np.ndarray], cfg: DetectorConfig,
             np.maximum(heat[i], bump, out=heat[i])
             n_obj += 1
             lw, lh = math.log(max(w, 1e-3)), math.log(max(h, 1e-3))
-            for ri in range(max(0, ci - reg_radius), min(g, ci + reg_radius + 1)):
-                for rj in range(max(0, cj - reg_radius), min(g, cj + reg_radius + 1)):
-                    batch_idx.append(i)
-                    cell_idx.append(ri * g + rj)
-                    reg.append([cx - (rj + 0.5), cy - (ri + 0.5), lw, lh])
+            ri, rj = ci + span, cj + span                        # the neighbourhood, row-major
+            ri, rj = ri[(ri >= 0) & (ri < g)], rj[(rj >= 0) & (rj < g)]
+            rr, cc = np.repeat(ri, len(rj)), np.tile(rj, len(ri))
+            batch_idx.append(np.full(len(rr), i, np.int64))
+            cell_idx.append(rr * g + cc)
+            reg.append(np.stack([cx - (cc + 0.5), cy - (rr + 0.5), np.full(len(rr), lw), np.full(len(rr), lh)], 1))
     weight = None
     if ignore_per_image is not None:
-        w = np.ones_like(heat)
+        weight = np.ones_like(heat)
         for i, boxes in enumerate(ignore_per_image):
             for x1, y1, x2, y2 in np.asarray(boxes, np.float64).reshape(-1, 4) / s:
-                w[i][(ys > y1) & (ys < y2) & (xs > x1) & (xs < x2)] = 0.0
-        weight = torch.from_numpy(w.reshape(len(w), -1))
-    return (torch.from_numpy(heat.reshape(len(heat), -1)), torch.tensor(batch_idx, dtype=torch.long),
-            torch.tensor(cell_idx, dtype=torch.long), torch.tensor(reg, dtype=torch.float32).reshape(-1, 4),
-            n_obj, weight)
+                weight[i][(ys > y1) & (ys < y2) & (xs > x1) & (xs < x2)] = 0.0
+        weight = weight.reshape(len(weight), -1)
+    cat = (lambda parts, dtype, shape: np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype))
+    return (heat.reshape(len(heat), -1), cat(batch_idx, np.int64, (0,)), cat(cell_idx, np.int64, (0,)),
+            cat(reg, np.float32, (0, 4)), n_obj, weight)
 
 
 def detection_loss(out: torch.Tensor, targets: tuple[torch.Tensor, ...], reg_weight: float = 1.0) -> torch.Tensor:

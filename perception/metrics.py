@@ -142,11 +142,13 @@ def _ap_from_ranked(s: np.ndarray, tp: np.ndarray, n_gt: int) -> float:
 
 
 def average_precision_dense(boxes: np.ndarray, scores: np.ndarray, gt_boxes: np.ndarray,
-                            max_dets: int = MAX_DETS) -> float:
+                            max_dets: int = MAX_DETS, presorted: bool = False) -> float:
     """AP@0.5 from detections in fixed-size slots, the detector's own layout: ``boxes``
     ``[V, K, 4]`` and ``scores`` ``[V, K]`` with a score of 0 for an empty slot (a detection needs
     a positive score), ``gt_boxes`` ``[V, 4]`` (NaN rows: not visible). Equal to
-    :func:`average_precision_flat` on the non-empty slots in slot order, without its sorting by view."""
+    :func:`average_precision_flat` on the non-empty slots in slot order, without its sorting by
+    view. ``presorted``: the caller guarantees that each view's non-empty slots are already in
+    descending score order (the detector's output is), so the per-view sort is skipped."""
     boxes = np.asarray(boxes, dtype=np.float64)
     scores = np.asarray(scores, dtype=np.float64)
     if boxes.ndim != 3 or boxes.shape[2] != 4 or scores.shape != boxes.shape[:2]:
@@ -159,9 +161,10 @@ def average_precision_dense(boxes: np.ndarray, scores: np.ndarray, gt_boxes: np.
     if ((boxes[..., 2] < boxes[..., 0]) | (boxes[..., 3] < boxes[..., 1]))[scores > 0].any():
         raise ValueError("a detection box has x2 < x1 or y2 < y1")
     has_gt, n_gt = _ground_truth(gt, max_dets)
-    order = np.argsort(-scores, axis=1, kind="stable")       # per view, best first; ties in slot order
-    scores = np.take_along_axis(scores, order, axis=1)
-    boxes = np.take_along_axis(boxes, order[..., None], axis=1)
+    if not presorted:
+        order = np.argsort(-scores, axis=1, kind="stable")   # per view, best first; ties in slot order
+        scores = np.take_along_axis(scores, order, axis=1)
+        boxes = np.take_along_axis(boxes, order[..., None], axis=1)
     valid = scores > 0.0
     valid[:, max_dets:] = False
     iou = box_iou(boxes, np.nan_to_num(gt)[:, None, :])

@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from perception.cellhead import CellHead, CellTargets
+from perception.cellhead import CellHead, CellTargets, with_ones
 from perception.detector import (Backbone, DetectorConfig, Head, decode_numpy, detection_loss, frames_to_tensor,
-                                 make_targets)
+                                 make_targets, make_targets_numpy, peak_boxes, peak_cells)
 from perception.metrics import average_precision_dense
 from perception.weights import BASE_WEIGHTS, load_weights
 
@@ -119,8 +119,9 @@ class ViewCache:
     """With ``online_layers = "all"``: float32 ``[V, C, G, G]`` (channels-last in memory), the
     frozen backbone's output. None with "cells"."""
     frozen: np.ndarray | None = None
-    """With ``online_layers = "cells"``: float32 ``[V, L, C]``, the frozen context block's per-cell
-    output (≈ 15 MB for a scene's 180 views). None with "all"."""
+    """With ``online_layers = "cells"``: float32 ``[V, L, C + 1]``, the frozen context block's
+    per-cell output with a column of ones (the learner's layout, :func:`perception.cellhead.with_ones`;
+    ≈ 15 MB for a scene's 180 views). None with "all"."""
 
     @property
     def n_views(self) -> int:
@@ -222,7 +223,7 @@ class Trainee:
             feats = [self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))]
             if self._cells_only:
                 frozen = torch.cat([self.head.context(f) for f in feats]).numpy()
-                return ViewCache(self._key, frozen=np.ascontiguousarray(frozen))
+                return ViewCache(self._key, frozen=with_ones(frozen))
             return ViewCache(self._key, features=torch.cat(feats).contiguous(memory_format=torch.channels_last))
 
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
@@ -284,20 +285,14 @@ class Trainee:
             return src[:len(idx)]                  # views 0..m-1: read in place
         return src[idx] if self._cells_only else src.index_select(0, torch.from_numpy(idx))
 
-    def _head_out(self, inputs) -> np.ndarray:
-        """The head's output ``[B, L, 5]`` (numpy) under the current weights."""
-        if self._cells_only:
-            b, n, c = inputs.shape
-            return self._cell_head.forward(inputs.reshape(b * n, c)).reshape(b, n, 5)
-        with torch.inference_mode():
-            return self.head(inputs).numpy()
-
     # ------------------------------------------------------------------------------ training
     def _train_step(self, x, box: np.ndarray) -> float:
         # one labelled view = the online layers' input and its training targets (made once,
         # reused by the replay)
-        targets = make_targets([box[None]], self.cfg.detector)
-        item = (x, CellTargets.from_detector(targets, self._n_cells) if self._cells_only else targets)
+        if self._cells_only:
+            item = (x, CellTargets.from_detector(make_targets_numpy([box[None]], self.cfg.detector), self._n_cells))
+        else:
+            item = (x, make_targets([box[None]], self.cfg.detector))
         batch = [item]
         if self._replay and self.cfg.replay_size:
             n = min(self.cfg.replay_size, len(self._replay))
@@ -348,14 +343,24 @@ class Trainee:
 
     def detect_dense_cached(self, cache: ViewCache, view_indices) -> tuple[np.ndarray, np.ndarray]:
         """Detections on the given views of a prepared scene as fixed-size arrays: boxes float32
-        ``[B, K, 4]`` and scores ``[B, K]`` (``K = top_k``), each view's best first; a score of 0
-        marks an empty slot."""
+        ``[B, K, 4]`` and scores ``[B, K]`` (``K = top_k``), each view's best first (a score of 0
+        marks an empty slot and may sit between others: duplicate suppression empties slots)."""
         self._check_cache(cache)
         idx = self._indices(cache, view_indices)
-        k = min(self.cfg.detector.top_k, self._n_cells)
+        dcfg = self.cfg.detector
+        k = min(dcfg.top_k, self._n_cells)
         if len(idx) == 0:
             return np.zeros((0, k, 4), np.float32), np.zeros((0, k), np.float32)
-        return decode_numpy(self._head_out(self._inputs(cache, idx)), self.cfg.detector)
+        x = self._inputs(cache, idx)
+        if not self._cells_only:
+            with torch.inference_mode():
+                return decode_numpy(self.head(x).numpy(), dcfg)
+        # objectness on every cell, the box outputs only at the K peaks of each view
+        b, n, c = x.shape
+        h = self._cell_head.hidden(x.reshape(b * n, c))
+        cells, scores = peak_cells(self._cell_head.objectness(h).reshape(b, n), dcfg)
+        rows = (np.arange(b)[:, None] * n + cells).reshape(-1)
+        return peak_boxes(cells, scores, self._cell_head.regression(h[rows]).reshape(b, k, 4), dcfg)
 
     def detect_cached(self, cache: ViewCache, view_indices) -> list[tuple[np.ndarray, np.ndarray]]:
         """Detections on the given views of a prepared scene, one ``(boxes, scores)`` per view."""
@@ -377,4 +382,4 @@ class Trainee:
         if gt.shape != (len(idx), 4):
             raise ValueError(f"gt_boxes must have shape [{len(idx)}, 4], got {gt.shape}")
         boxes, scores = self.detect_dense_cached(cache, idx)
-        return average_precision_dense(boxes, scores, gt)
+        return average_precision_dense(boxes, scores, gt, presorted=True)

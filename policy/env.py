@@ -223,7 +223,7 @@ class CuriosityEnv(gym.Env):
             rows[self.view_index] = n
         boxes, scores = self.trainee.detect_dense_cached(self._reward_cache, np.arange(len(rows)))
         self._dets = (rows, boxes, scores)
-        ap = average_precision_dense(boxes[:n], scores[:n], self._reward_gt)
+        ap = average_precision_dense(boxes[:n], scores[:n], self._reward_gt, presorted=True)
         self.profile_s["trainee_ap"] += time.perf_counter() - t0
         return float(ap)
 

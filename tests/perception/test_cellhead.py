@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from perception.cellhead import CellHead, CellTargets
+from perception.cellhead import CellHead, CellTargets, with_ones
 from perception.detector import DetectorConfig, Head, detection_loss, make_targets
 
 CFG = DetectorConfig()
@@ -42,10 +42,12 @@ def test_loss_and_gradient_match_torch_autograd(ignore):
     loss_ref = detection_loss(ref.cells(x), targets, reg_weight=0.7)
     loss_ref.backward()
     cell = CellHead(mine.hidden, mine.out, lr=1e-2, reg_weight=0.7)
-    loss, grads = cell.loss_and_grads(x.reshape(-1, x.shape[-1]).numpy(), CellTargets.from_detector(targets, L))
+    loss, grads = cell.loss_and_grads(with_ones(x.reshape(-1, x.shape[-1]).numpy()), CellTargets.from_detector(targets, L))
     assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-5)
-    for g, p in zip(grads, (ref.hidden.weight, ref.hidden.bias, ref.out.weight, ref.out.bias)):
-        np.testing.assert_allclose(g, p.grad.numpy(), rtol=1e-4, atol=1e-6)
+    expect = [torch.cat([ref.hidden.weight.grad, ref.hidden.bias.grad[:, None]], 1), ref.out.weight.grad,
+              ref.out.bias.grad]                # the hidden bias is the last column of the first matrix
+    for g, e in zip(grads, expect):
+        np.testing.assert_allclose(g, e.numpy(), rtol=1e-4, atol=1e-6)
 
 
 def test_forward_matches_the_module():
@@ -55,7 +57,7 @@ def test_forward_matches_the_module():
     cell = CellHead(mine.hidden, mine.out, lr=1e-2)
     with torch.no_grad():
         expect = ref.cells(x).reshape(-1, 5).numpy()
-    np.testing.assert_allclose(cell.forward(x.reshape(-1, x.shape[-1]).numpy()), expect, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(cell.forward(with_ones(x.reshape(-1, x.shape[-1]).numpy())), expect, rtol=1e-5, atol=1e-5)
 
 
 def test_twenty_adam_steps_follow_torch_adam_and_write_into_the_module():
@@ -70,7 +72,7 @@ def test_twenty_adam_steps_follow_torch_adam_and_write_into_the_module():
         loss_ref = detection_loss(ref.cells(x), targets)
         loss_ref.backward()
         opt.step()
-        loss = cell.train_step(x.reshape(-1, x.shape[-1]).numpy(), CellTargets.from_detector(targets, L))
+        loss = cell.train_step(with_ones(x.reshape(-1, x.shape[-1]).numpy()), CellTargets.from_detector(targets, L))
         assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-3)
     assert not torch.equal(before, mine.hidden.weight)        # the module's own tensor moved
     for a, b in zip((mine.hidden.weight, mine.hidden.bias, mine.out.weight, mine.out.bias),

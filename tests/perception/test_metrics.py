@@ -90,6 +90,10 @@ def test_dense_form_equals_cocoeval_with_empty_slots_anywhere(seed):
         dense_b[v, slots], dense_s[v, slots] = b, s
     ours = average_precision_dense(dense_b, dense_s, gt)
     assert ours == pytest.approx(coco_ap50(boxes, scores, gt), abs=1e-6)
+    # the same slots sorted best first per view (as the detector gives them): no per-view sort needed
+    order = np.argsort(-dense_s, axis=1, kind="stable")
+    sorted_b = np.take_along_axis(dense_b, order[..., None], axis=1)
+    assert average_precision_dense(sorted_b, np.take_along_axis(dense_s, order, axis=1), gt, presorted=True) == ours
     assert ours == pytest.approx(average_precision(boxes, scores, gt), abs=1e-12)
 
 

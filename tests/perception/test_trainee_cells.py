@@ -16,7 +16,7 @@ def test_cells_cache_holds_the_context_of_every_view():
     # (the bit-identity of the cached and plain paths is tested for both settings in test_trainee.py)
     frames, _ = _frames(5)
     cache = _random_trainee(online_layers="cells").prepare_views(frames)
-    assert cache.frozen.shape == (5, 21 * 21, 48) and cache.frozen.dtype == np.float32 and cache.features is None
+    assert cache.frozen.shape == (5, 21 * 21, 49) and (cache.frozen[..., -1] == 1).all() and cache.frozen.dtype == np.float32 and cache.features is None
     full = _random_trainee(online_layers="all").prepare_views(frames)
     assert full.frozen is None and full.features.shape == (5, 48, 21, 21)
 
@@ -27,7 +27,7 @@ def test_cached_context_is_the_heads_context_block():
     cache = cells.prepare_views(frames)
     with torch.no_grad():
         direct = full.head(full.prepare_views(frames).features)
-        from_cache = cells.head.cells(torch.from_numpy(cache.frozen))
+        from_cache = cells.head.cells(torch.from_numpy(cache.frozen[..., :-1].copy()))
     np.testing.assert_allclose(from_cache.numpy(), direct.numpy(), atol=1e-5)
     # same base weights: the same AP before training (P_0 unchanged by construction)
     ap_cells = cells.average_precision_cached(cache, np.arange(8), gt)
