@@ -235,12 +235,13 @@ def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, max_iou: float, m
     ih = np.clip(np.minimum(y2[:, :, None], y2[:, None]) - np.maximum(y1[:, :, None], y1[:, None]), 0, None)
     inter = iw * ih
     area = (x2 - x1) * (y2 - y1)
-    iou = inter / np.maximum(area[:, :, None] + area[:, None] - inter, 1e-9)
-    inside = inter / np.maximum(area[:, None], 1e-9)           # [b, i, j]: share of box j inside box i
+    # IoU > t and inside > c without the divisions: inter > t·union, inter > c·area of box j
+    union = area[:, :, None] + area[:, None] - inter
+    dup = (inter > max_iou * np.maximum(union, 1e-9)) | (inter > max_containment * np.maximum(area[:, None], 1e-9))
     k = scores.shape[1]
-    dup = ((iou > max_iou) | (inside > max_containment)) & np.triu(np.ones((k, k), bool), 1)
+    dup &= np.triu(np.ones((k, k), bool), 1)                   # [b, i, j]: box i duplicates later box j
     keep = scores > 0
-    for i in range(k - 1):
+    for i in np.flatnonzero(dup.any(axis=(0, 2))):             # only ranks that duplicate anything
         # box i, if still kept, suppresses every later box it duplicates
         keep &= ~(keep[:, i:i + 1] & dup[:, i])
     return np.where(keep, scores, np.float32(0.0))

@@ -19,6 +19,7 @@ correlation tracker in the same spirit, built on ``cv2.matchTemplate``:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -128,22 +129,22 @@ class Tracker:
         my = self.cfg.search_margin * bh + self.cfg.search_pad_px
         th, tw = self._template.shape[:2]
         best = (-2.0, None)
+        image = frame.astype(np.float32)       # once; each scale's search window is a view of it
+        cx, cy = (x1 + x2) / 2, (y1 + y2) / 2
         for step in self.cfg.scales:
-            s = float(np.clip(self._scale * step, 0.25, 4.0))
+            s = min(max(self._scale * step, 0.25), 4.0)
             sw, sh = max(3, int(round(tw * s))), max(3, int(round(th * s)))
-            cx, cy = (x1 + x2) / 2, (y1 + y2) / 2
             # search window: the template's footprint around the last centre, plus the margins
-            wx1 = int(max(0, np.floor(cx - sw / 2 - mx)))
-            wy1 = int(max(0, np.floor(cy - sh / 2 - my)))
-            wx2 = int(min(w, np.ceil(cx + sw / 2 + mx)))
-            wy2 = int(min(h, np.ceil(cy + sh / 2 + my)))
+            wx1 = max(0, math.floor(cx - sw / 2 - mx))
+            wy1 = max(0, math.floor(cy - sh / 2 - my))
+            wx2 = min(w, math.ceil(cx + sw / 2 + mx))
+            wy2 = min(h, math.ceil(cy + sh / 2 + my))
             if wx2 - wx1 < sw or wy2 - wy1 < sh:
                 continue
             templ = self._template if s == 1.0 else cv2.resize(self._template, (sw, sh), interpolation=cv2.INTER_LINEAR)
-            window = frame[wy1:wy2, wx1:wx2].astype(np.float32)
-            response = cv2.matchTemplate(window, templ, cv2.TM_CCOEFF_NORMED)
+            response = cv2.matchTemplate(image[wy1:wy2, wx1:wx2], templ, cv2.TM_CCOEFF_NORMED)
             _, peak, _, (px, py) = cv2.minMaxLoc(response)
-            if np.isfinite(peak) and peak > best[0]:
+            if math.isfinite(peak) and peak > best[0]:
                 fx, fy = sw / tw, sh / th
                 inner = self._inner * np.array([fx, fy, fx, fy])
                 box = np.array([wx1 + px, wy1 + py, wx1 + px, wy1 + py]) + inner
@@ -159,7 +160,7 @@ class Tracker:
             self.reset()
             return None
         if self.cfg.template_rate > 0:
-            patch = cv2.resize(frame[py:py + sh, px:px + sw].astype(np.float32), (tw, th),
+            patch = cv2.resize(image[py:py + sh, px:px + sw], (tw, th),
                                interpolation=cv2.INTER_LINEAR)
             self._template = (1 - self.cfg.template_rate) * self._template + self.cfg.template_rate * patch
         self.box = box.astype(np.float32)

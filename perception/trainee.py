@@ -36,6 +36,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
+import threadpoolctl
 import torch
 
 from perception.cellhead import CellHead, CellTargets, with_ones
@@ -82,7 +83,12 @@ class TraineeConfig:
     """Seed of the replay draws after ``reset()`` without a seed."""
     torch_threads: int | None = 1
     """``torch.set_num_threads`` applied on construction (process-wide; None leaves it). One thread:
-    the ops are small, and it leaves the second core to another environment or the renderer."""
+    torch runs the backbone once per scene and the "all" head; small ops gain nothing from more."""
+    blas_threads: int | None = None
+    """Threads of numpy's BLAS (OpenBLAS), which runs the "cells" learner's matrix products,
+    applied on construction with threadpoolctl (process-wide; None leaves the library default,
+    one per core). One environment alone gains ≈ 2× on its AP pass from both cores; give each
+    of several environments in one machine 1 (``curiosity bench env`` does for its vector env)."""
 
     def __post_init__(self) -> None:
         if self.online_layers not in ONLINE_LAYERS:
@@ -96,8 +102,9 @@ class TraineeConfig:
             raise ValueError(f"TraineeConfig.reg_weight must be ≥ 0, got {self.reg_weight}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
-        if self.torch_threads is not None and self.torch_threads < 1:
-            raise ValueError(f"TraineeConfig.torch_threads must be ≥ 1 or None, got {self.torch_threads}")
+        for name in ("torch_threads", "blas_threads"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise ValueError(f"TraineeConfig.{name} must be ≥ 1 or None, got {getattr(self, name)}")
 
     @property
     def online_lr(self) -> float:
@@ -171,6 +178,8 @@ class Trainee:
         self.cfg = cfg or TraineeConfig()
         if self.cfg.torch_threads is not None:
             torch.set_num_threads(self.cfg.torch_threads)
+        if self.cfg.blas_threads is not None:
+            threadpoolctl.threadpool_limits(self.cfg.blas_threads, user_api="blas")
         dcfg = self.cfg.detector
         self.backbone = Backbone(dcfg)
         self.head = Head(dcfg)

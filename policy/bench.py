@@ -39,8 +39,11 @@ def _vector_steps_per_s(n_scenes: int, steps: int) -> float:
     import gymnasium as gym
     import policy  # noqa: F401  (registers the env)
 
+    from perception.trainee import TraineeConfig
+
     envs = gym.make_vec("curiosity/Disk-v0", num_envs=2, vectorization_mode="async",
-                        vector_kwargs={"context": "spawn"}, n_train_scenes=n_scenes)
+                        vector_kwargs={"context": "spawn"}, n_train_scenes=n_scenes,
+                        trainee_config=TraineeConfig(blas_threads=1))   # one core each
     try:
         envs.reset(seed=0)
         rng = np.random.default_rng(1)

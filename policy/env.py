@@ -98,6 +98,9 @@ class EnvConfig:
     (≈ 15 MB each)."""
     disk: DiskConfig = field(default_factory=DiskConfig)
     """θ, d, orbits, Δα (flight.geometry)."""
+    trainee_config: TraineeConfig = field(default_factory=TraineeConfig)
+    """The trainee the agent teaches (perception.trainee): which layers learn online, the learning
+    rate, the replay, threads. Ignored when the env is given a ``Trainee`` instance."""
 
     def __post_init__(self) -> None:
         if self.platform not in PLATFORMS:
@@ -111,6 +114,9 @@ class EnvConfig:
         if not self.eval_seconds > 0:
             raise ValueError(f"EnvConfig.eval_seconds must be positive, got {self.eval_seconds}")
         self.timing  # validates t_click_s and t_idle_s
+        if not isinstance(self.trainee_config, TraineeConfig):
+            raise ValueError(f"EnvConfig.trainee_config must be a TraineeConfig, got "
+                             f"{type(self.trainee_config).__name__}")
         if self.disk != DiskConfig():
             raise ValueError("EnvConfig.disk: the scene supply renders the paper's default disk only; "
                              "another disk needs its own rendered views (not supported yet)")
@@ -138,7 +144,7 @@ class CuriosityEnv(gym.Env):
             "position": spaces.Box(0.0, 1.0, (2,), np.float32),
         })
         self.action_space = spaces.Discrete(6)
-        self.trainee = trainee or Trainee(TraineeConfig())
+        self.trainee = trainee or Trainee(cfg.trainee_config)
         self.tracker = Tracker(TrackerConfig())
         self.scenes = scenes or SceneSupply(VIEW_SIZE, memory_scenes=cfg.memory_scenes)
         self._pool = training_pool(cfg.n_train_scenes) if cfg.mode == "train" else None

@@ -57,3 +57,17 @@ def test_the_learning_rate_defaults_per_setting():
     assert TraineeConfig(online_layers="all", lr=5e-4).online_lr == 5e-4
     t = _random_trainee()
     assert t._cell_head.lr == 1e-2
+
+
+def test_blas_threads_is_applied_and_checked():
+    import threadpoolctl
+    with pytest.raises(ValueError, match="blas_threads"):
+        TraineeConfig(blas_threads=0)
+    before = threadpoolctl.threadpool_info()
+    try:
+        _random_trainee(blas_threads=1)
+        assert all(p["num_threads"] == 1 for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas")
+    finally:
+        for p in before:
+            if p["user_api"] == "blas":
+                threadpoolctl.threadpool_limits(p["num_threads"], user_api="blas")
