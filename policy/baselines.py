@@ -114,11 +114,15 @@ class HeuristicPolicy:
 
 
 def make_policy(spec: str, seed: int = 0, platform: str = "A", **heuristic):
-    """``random`` or ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``);
-    agent checkpoints come with the curiosity agent."""
+    """``random``, ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``), or the
+    path of an agent checkpoint (:mod:`policy.agent`: greedy, LSTM state carried)."""
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "heuristic":
         return HeuristicPolicy(dataclasses.replace(HeuristicConfig.for_platform(platform), **heuristic))
-    raise ValueError(f"unknown policy {spec!r}: use 'random' or 'heuristic' "
-                     "(a trained agent's checkpoint path needs the curiosity agent, not built yet)")
+    from pathlib import Path
+
+    from policy.agent import AgentPolicy
+    if not Path(spec).exists():
+        raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic' or the path of an agent checkpoint")
+    return AgentPolicy.from_checkpoint(spec)

@@ -26,7 +26,7 @@ from policy.reward import RewardConfig
 @dataclass
 class RolloutConfig:
     policy: str = "heuristic"
-    """"random", "heuristic" (policy.baselines)."""
+    """"random", "heuristic" (policy.baselines), or an agent checkpoint's path (policy.agent)."""
     platform: str = "A"
     w_n: float = 0.0
     seeds: tuple[int, ...] = ()
@@ -59,10 +59,10 @@ def run_rollout(cfg: RolloutConfig, env: CuriosityEnv | None = None) -> dict:
 
     if not cfg.seeds:
         raise ValueError("run_rollout needs at least one evaluation seed")
+    policy = make_policy(cfg.policy, cfg.policy_seed, platform=cfg.platform)   # a bad checkpoint fails here
     env = env or CuriosityEnv(EnvConfig(platform=cfg.platform, mode="eval", eval_seconds=cfg.seconds,
                                         eval_seeds=tuple(cfg.seeds), reward=RewardConfig(w_n=cfg.w_n),
                                         **cfg.env_overrides))
-    policy = make_policy(cfg.policy, cfg.policy_seed, platform=cfg.platform)
     if cfg.out is not None:
         cfg.out.mkdir(parents=True, exist_ok=True)
     traces = []

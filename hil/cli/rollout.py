@@ -22,7 +22,9 @@ def add_parser(sub) -> None:
         description="Run evaluation-mode episodes (AP over all 180 views, ending after --seconds of "
         "elapsed time) of a policy on evaluation seeds, write per-episode traces and a summary "
         "with the paper's ITB_t and ITB_u for the whole episode and the first minute.")
-    p.add_argument("--policy", default="heuristic", help="random | heuristic (default: heuristic)")
+    p.add_argument("--policy", default="heuristic",
+                   help="random | heuristic | PATH of an agent checkpoint (what 'curiosity train' writes; "
+                        "greedy on its Q-values). Default: heuristic")
     p.add_argument("--platform", choices=["A", "B"], default="A",
                    help="A: 2.5 m/s, t_train 0.305 s; B: 10 m/s, 2.5 s (default: A)")
     p.add_argument("--wn", type=float, default=0.0, help="w_n, the weight of the annoyance penalty (default 0)")
@@ -55,9 +57,8 @@ def run(args) -> int:
         raise UsageError(f"--wn must lie in [0, 1], got {args.wn}")
     if not args.seconds > 0:
         raise UsageError(f"--seconds must be positive, got {args.seconds}")
-    if args.policy not in ("random", "heuristic"):
-        raise UsageError(f"unknown --policy {args.policy!r}: use random or heuristic "
-                         "(agent checkpoints come with the curiosity agent)")
+    if args.policy not in ("random", "heuristic") and not Path(args.policy).is_file():
+        raise UsageError(f"unknown --policy {args.policy!r}: use random, heuristic or the path of an agent checkpoint")
     summary = run_rollout(RolloutConfig(policy=args.policy, platform=args.platform, w_n=args.wn,
                                         seeds=seeds, seconds=args.seconds, out=args.out))
     print(format_table(summary))

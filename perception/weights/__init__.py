@@ -41,23 +41,42 @@ def save_weights(path: str | Path, arch: dict, backbone: dict, head: dict, meta:
     return atomic_write(path, lambda f: torch.save(payload, f))
 
 
-def _check_state(path: Path, part: str, got: dict, expected: dict) -> None:
+def check_state(path: Path, part: str, got: dict, expected: dict, error: type[ValueError] = WeightsError,
+                what: str = "this detector") -> None:
+    """Raise ``error`` naming ``path`` unless ``got`` has exactly ``expected``'s tensor names,
+    shapes and dtypes, with finite values (shared by the detector and agent files)."""
     missing = sorted(set(expected) - set(got))
     unexpected = sorted(set(got) - set(expected))
     if missing or unexpected:
-        raise WeightsError(f"{path}: {part} tensors do not match this detector "
-                           f"(missing {missing}, unexpected {unexpected})")
+        raise error(f"{path}: {part} tensors do not match {what} (missing {missing}, unexpected {unexpected})")
     for key, ref in expected.items():
         value = got[key]
         if not isinstance(value, torch.Tensor):
-            raise WeightsError(f"{path}: {part}.{key} is not a tensor")
+            raise error(f"{path}: {part}.{key} is not a tensor")
         if tuple(value.shape) != tuple(ref.shape):
-            raise WeightsError(f"{path}: {part}.{key} has shape {tuple(value.shape)}, "
-                               f"this detector needs {tuple(ref.shape)}")
+            raise error(f"{path}: {part}.{key} has shape {tuple(value.shape)}, {what} needs {tuple(ref.shape)}")
         if value.dtype != ref.dtype:
-            raise WeightsError(f"{path}: {part}.{key} has dtype {value.dtype}, expected {ref.dtype}")
+            raise error(f"{path}: {part}.{key} has dtype {value.dtype}, expected {ref.dtype}")
         if not torch.isfinite(value).all():
-            raise WeightsError(f"{path}: {part}.{key} holds NaN or infinite values")
+            raise error(f"{path}: {part}.{key} holds NaN or infinite values")
+
+
+def read_checked(path: Path, fmt: str, version: int, error: type[ValueError], description: str,
+                 missing_hint: str) -> dict:
+    """Load a ``torch.save`` dictionary (``weights_only``: it can hold no code) and check its
+    ``format`` and ``version`` fields; raise ``error`` naming the file and the problem
+    (``description`` names the kind of file, ``missing_hint`` says how to make one)."""
+    if not path.is_file():
+        raise error(f"{path}: no such file ({missing_hint})")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several types for a damaged file
+        raise error(f"{path}: corrupt or unreadable file ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != fmt:
+        raise error(f"{path}: not a {description} file")
+    if payload.get("version") != version:
+        raise error(f"{path}: {fmt} format version {payload.get('version')}, this code reads {version}")
+    return payload
 
 
 def load_weights(path: str | Path, arch: dict, backbone_template: dict, head_template: dict) -> dict:
@@ -68,16 +87,8 @@ def load_weights(path: str | Path, arch: dict, backbone_template: dict, head_tem
     architecture (field by field), or tensors of the wrong name, shape, dtype or value.
     """
     path = Path(path)
-    if not path.is_file():
-        raise WeightsError(f"{path}: no such weights file (run 'curiosity trainee pretrain' to make one)")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for a damaged file
-        raise WeightsError(f"{path}: corrupt or unreadable weights file ({type(exc).__name__}: {exc})") from exc
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise WeightsError(f"{path}: not a curiosity detector weights file")
-    if payload.get("version") != VERSION:
-        raise WeightsError(f"{path}: weights format version {payload.get('version')}, this code reads {VERSION}")
+    payload = read_checked(path, FORMAT, VERSION, WeightsError, "curiosity detector weights",
+                           "run 'curiosity trainee pretrain' to make one")
     got_arch = payload.get("arch")
     if not isinstance(got_arch, dict):
         raise WeightsError(f"{path}: no architecture record")
@@ -89,6 +100,6 @@ def load_weights(path: str | Path, arch: dict, backbone_template: dict, head_tem
         state = payload.get(part)
         if not isinstance(state, dict):
             raise WeightsError(f"{path}: no {part} tensors")
-        _check_state(path, part, state, template)
+        check_state(path, part, state, template)
     payload.setdefault("meta", {})
     return payload

@@ -1,0 +1,179 @@
+"""The curiosity agent's network (paper Fig. "DQN-Fused"), its checkpoint file, and its greedy policy.
+
+**Network** (:class:`CuriosityNet`), per DESIGN.md §3: the 84×84×5 view through DQN's three
+convolutions (32@8×8/4, 64@4×4/2, 64@3×3/1, ReLU) and a 512-unit layer; the position
+``[α/360, r/r_max]`` through a 16-unit layer; both concatenated, then two 512-unit layers, an LSTM
+(the recurrent state carries what the agent has seen and done in the episode), and a dueling head:
+``Q = V + A − mean(A)`` over the six actions. Views enter as uint8 and are scaled to [0, 1] inside.
+Inputs are sequences ``[B, T, ...]``; the LSTM state ``(h, c)``, each ``[1, B, H]``, goes in and
+comes out so that an episode can be stepped one action at a time or replayed as a sequence
+(R2D2-style training, with the target network of double Q, comes with ``curiosity train``).
+
+**Checkpoint** (:func:`save_agent`, :func:`load_agent`): a ``torch.save`` dictionary
+``{"format": "curiosity-agent", "version": 1, "config": AgentConfig fields, "state_dict": ...,
+"meta": {...}}`` read back with ``weights_only=True`` and checked field by field and tensor by
+tensor (a wrong or damaged file raises :class:`AgentCheckpointError` naming the file and what is
+wrong). Files are written atomically.
+
+**Policy** (:class:`AgentPolicy`): greedy on the Q-values, the LSTM state carried from step to
+step and cleared by ``reset()`` (a new episode); ``q_values`` keeps the last step's values for
+logging. It has the baselines' interface (``reset()``, ``policy(obs) -> action``).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from logs.files import atomic_write
+from perception.weights import check_state, read_checked
+
+FORMAT = "curiosity-agent"
+VERSION = 1
+
+
+class AgentCheckpointError(ValueError):
+    """An agent checkpoint that cannot be used: missing, corrupt, or made for another network."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The network's shape (paper Fig. DQN-Fused unless said)."""
+
+    view_channels: int = 5
+    """State channels: RGB, the tracked box, the detections (paper §State)."""
+    view_size: int = 84
+    """State side in pixels (paper: 84, as DQN)."""
+    conv: tuple[tuple[int, int, int], ...] = ((32, 8, 4), (64, 4, 2), (64, 3, 1))
+    """(channels, kernel, stride) per convolution: DQN's (Mnih et al., 2015), as the paper."""
+    view_fc: int = 512
+    """Units after the convolutions (paper: 512)."""
+    position_fc: int = 16
+    """Units of the position branch (paper: 16)."""
+    fused_fc: tuple[int, ...] = (512, 512)
+    """Layers after the concatenation (paper: two of 512)."""
+    lstm_hidden: int = 512
+    """LSTM units. The paper does not give them; 512 as R2D2 (Kapturowski et al., 2019)."""
+    n_actions: int = 6
+    """Algorithm 1's actions."""
+
+    def __post_init__(self) -> None:
+        sizes = [self.view_channels, self.view_size, self.view_fc, self.position_fc, self.lstm_hidden,
+                 self.n_actions, *self.fused_fc, *(v for layer in self.conv for v in layer)]
+        if any(int(v) != v or v < 1 for v in sizes) or not self.conv:
+            raise ValueError(f"AgentConfig: every size must be a positive integer, got {self}")
+        side = self.view_size
+        for _, kernel, stride in self.conv:
+            side = (side - kernel) // stride + 1
+            if side < 1:
+                raise ValueError(f"AgentConfig.conv shrinks a {self.view_size} px view to nothing")
+
+    @property
+    def conv_out(self) -> int:
+        side = self.view_size
+        for _, kernel, stride in self.conv:
+            side = (side - kernel) // stride + 1
+        return self.conv[-1][0] * side * side
+
+    @staticmethod
+    def from_dict(d: dict) -> "AgentConfig":
+        d = dict(d)
+        d["conv"] = tuple(tuple(layer) for layer in d.get("conv", AgentConfig.conv))
+        d["fused_fc"] = tuple(d.get("fused_fc", AgentConfig.fused_fc))
+        return AgentConfig(**d)
+
+
+class CuriosityNet(nn.Module):
+    """Recurrent dueling Q-network: ``(view [B, T, N, N, 5] uint8, position [B, T, 2], state)``
+    → ``(q [B, T, 6], state)``."""
+
+    def __init__(self, cfg: AgentConfig | None = None):
+        super().__init__()
+        self.cfg = cfg = cfg or AgentConfig()
+        convs, channels = [], cfg.view_channels
+        for out, kernel, stride in cfg.conv:
+            convs.append(nn.Conv2d(channels, out, kernel, stride))
+            channels = out
+        self.convs = nn.ModuleList(convs)
+        self.view_fc = nn.Linear(cfg.conv_out, cfg.view_fc)
+        self.position_fc = nn.Linear(2, cfg.position_fc)
+        fused, width = [], cfg.view_fc + cfg.position_fc
+        for units in cfg.fused_fc:
+            fused.append(nn.Linear(width, units))
+            width = units
+        self.fused = nn.ModuleList(fused)
+        self.lstm = nn.LSTM(width, cfg.lstm_hidden, batch_first=True)
+        self.value = nn.Linear(cfg.lstm_hidden, 1)
+        self.advantage = nn.Linear(cfg.lstm_hidden, cfg.n_actions)
+
+    def forward(self, view: torch.Tensor, position: torch.Tensor,
+                state: tuple[torch.Tensor, torch.Tensor] | None = None):
+        b, t = view.shape[:2]
+        x = view.reshape(b * t, *view.shape[2:]).permute(0, 3, 1, 2).float() * (1.0 / 255.0)
+        for conv in self.convs:
+            x = F.relu(conv(x))
+        x = F.relu(self.view_fc(x.flatten(1)))
+        p = F.relu(self.position_fc(position.reshape(b * t, 2).float()))
+        x = torch.cat([x, p], 1)
+        for layer in self.fused:
+            x = F.relu(layer(x))
+        x, state = self.lstm(x.reshape(b, t, -1), state)
+        adv = self.advantage(x)
+        return self.value(x) + adv - adv.mean(dim=-1, keepdim=True), state
+
+
+def save_agent(path: str | Path, net: CuriosityNet, meta: dict | None = None) -> Path:
+    """Write ``net`` (its config and weights) as an agent checkpoint, atomically."""
+    payload = {"format": FORMAT, "version": VERSION, "config": asdict(net.cfg),
+               "state_dict": {k: v.detach().clone().contiguous() for k, v in net.state_dict().items()},
+               "meta": dict(meta or {})}
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return atomic_write(path, lambda f: torch.save(payload, f))
+
+
+def load_agent(path: str | Path) -> tuple[CuriosityNet, dict]:
+    """The network stored in an agent checkpoint (in eval mode) and the checkpoint's ``meta``."""
+    path = Path(path)
+    payload = read_checked(path, FORMAT, VERSION, AgentCheckpointError, "curiosity agent checkpoint",
+                           "an agent checkpoint is what 'curiosity train' writes")
+    try:
+        cfg = AgentConfig.from_dict(payload.get("config") or {})
+    except (TypeError, ValueError) as exc:
+        raise AgentCheckpointError(f"{path}: bad network config ({exc})") from exc
+    net = CuriosityNet(cfg)
+    state = payload.get("state_dict")
+    if not isinstance(state, dict):
+        raise AgentCheckpointError(f"{path}: no network weights")
+    check_state(path, "network", state, net.state_dict(), AgentCheckpointError, "this network")
+    net.load_state_dict(state)
+    return net.eval(), dict(payload.get("meta") or {})
+
+
+class AgentPolicy:
+    """Greedy action from a :class:`CuriosityNet`, the LSTM state carried between calls."""
+
+    def __init__(self, net: CuriosityNet):
+        self.net = net.eval()
+        self.reset()
+
+    @staticmethod
+    def from_checkpoint(path: str | Path) -> "AgentPolicy":
+        return AgentPolicy(load_agent(path)[0])
+
+    def reset(self) -> None:
+        """A new episode: forget the recurrent state."""
+        self.state = None
+        self.q_values: np.ndarray | None = None
+
+    def __call__(self, obs: dict) -> int:
+        with torch.inference_mode():
+            view = torch.from_numpy(np.ascontiguousarray(obs["view"]))[None, None]
+            position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
+            q, self.state = self.net(view, position, self.state)
+        self.q_values = q[0, 0].numpy().copy()
+        return int(np.argmax(self.q_values))

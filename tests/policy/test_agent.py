@@ -1,0 +1,114 @@
+"""The agent network, its checkpoint file and its greedy policy; ``curiosity rollout --policy PATH``."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from policy.agent import AgentCheckpointError, AgentConfig, AgentPolicy, CuriosityNet, load_agent, save_agent
+from policy.baselines import make_policy
+
+
+def _inputs(b=2, t=5, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    view = torch.randint(0, 256, (b, t, 84, 84, 5), generator=g, dtype=torch.uint8)
+    position = torch.rand((b, t, 2), generator=g)
+    return view, position
+
+
+def _net(seed=0, **cfg):
+    torch.manual_seed(seed)
+    return CuriosityNet(AgentConfig(**cfg)).eval()
+
+
+def test_shapes_dueling_and_stepwise_equals_sequence():
+    net = _net()
+    view, position = _inputs()
+    with torch.no_grad():
+        q, (h, c) = net(view, position)
+        assert q.shape == (2, 5, 6) and h.shape == c.shape == (1, 2, 512)
+        # dueling: the mean over actions of Q is the value stream
+        feats, _ = net.lstm(torch.zeros(1, 1, 512))
+        qq = net.value(feats) + net.advantage(feats) - net.advantage(feats).mean(-1, keepdim=True)
+        assert torch.allclose(qq.mean(-1), net.value(feats)[..., 0], atol=1e-6)
+        # one step at a time, carrying the state, gives the sequence's Q-values
+        state, steps = None, []
+        for t in range(5):
+            q_t, state = net(view[:, t:t + 1], position[:, t:t + 1], state)
+            steps.append(q_t)
+        assert torch.allclose(torch.cat(steps, 1), q, atol=1e-5)
+
+
+def test_checkpoint_round_trip(tmp_path):
+    net = _net(1, lstm_hidden=64, fused_fc=(128,))
+    path = save_agent(tmp_path / "a" / "agent.pt", net, meta={"steps": 12})
+    loaded, meta = load_agent(path)
+    assert meta == {"steps": 12} and loaded.cfg == net.cfg
+    view, position = _inputs(1, 3)
+    with torch.no_grad():
+        assert torch.equal(loaded(view, position)[0], net(view, position)[0])
+
+
+def test_bad_checkpoints_raise_naming_the_file_and_the_problem(tmp_path):
+    with pytest.raises(AgentCheckpointError, match=r"nope\.pt: no such file"):
+        load_agent(tmp_path / "nope.pt")
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"not a torch file")
+    with pytest.raises(AgentCheckpointError, match=r"corrupt\.pt: corrupt or unreadable"):
+        load_agent(bad)
+    other = tmp_path / "other.pt"
+    torch.save({"format": "curiosity-detector", "version": 1}, other)
+    with pytest.raises(AgentCheckpointError, match="not a curiosity agent checkpoint"):
+        load_agent(other)
+    path = save_agent(tmp_path / "agent.pt", _net(lstm_hidden=32))
+    payload = torch.load(path, weights_only=True)
+    payload["config"]["lstm_hidden"] = 64                     # config and tensors disagree
+    torch.save(payload, tmp_path / "mismatch.pt")
+    with pytest.raises(AgentCheckpointError, match=r"mismatch\.pt: network\.lstm\.\S+ has shape"):
+        load_agent(tmp_path / "mismatch.pt")
+    payload = torch.load(path, weights_only=True)
+    payload["state_dict"]["value.bias"] = torch.tensor([float("nan")])
+    torch.save(payload, tmp_path / "nan.pt")
+    with pytest.raises(AgentCheckpointError, match=r"value\.bias holds NaN"):
+        load_agent(tmp_path / "nan.pt")
+    payload["config"]["conv"] = [[32, 99, 4]]
+    torch.save(payload, tmp_path / "cfg.pt")
+    with pytest.raises(AgentCheckpointError, match="bad network config"):
+        load_agent(tmp_path / "cfg.pt")
+
+
+def test_bad_config_values_raise():
+    with pytest.raises(ValueError, match="positive integer"):
+        AgentConfig(lstm_hidden=0)
+    with pytest.raises(ValueError, match="shrinks"):
+        AgentConfig(conv=((32, 8, 4), (64, 8, 4), (64, 8, 4)))
+
+
+def test_agent_policy_is_greedy_and_reset_clears_the_state(tmp_path):
+    policy = make_policy(str(save_agent(tmp_path / "agent.pt", _net(2))))
+    assert isinstance(policy, AgentPolicy)
+    view, position = _inputs(1, 3, seed=4)
+    obs = [{"view": view[0, t].numpy(), "position": position[0, t].numpy()} for t in range(3)]
+    first = [policy(o) for o in obs]
+    assert all(a == int(np.argmax(policy.q_values)) for a in first[-1:])
+    assert policy.state is not None
+    policy.reset()
+    assert policy.state is None and policy.q_values is None
+    assert [policy(o) for o in obs] == first                  # the same episode again
+    with pytest.raises(ValueError, match="unknown policy"):
+        make_policy(str(tmp_path / "missing.pt"))
+
+
+def test_rollout_cli_runs_an_agent_checkpoint(tmp_path, capsys):
+    from hil.cli import main
+    path = save_agent(tmp_path / "agent.pt", _net(3))
+    rc = main(["rollout", "--policy", str(path), "--scenes", "1", "--seconds", "6",
+               "--out", str(tmp_path / "out"), "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["episodes"] == 1 and summary["policy"] == str(path)
+    trace = json.loads(next((tmp_path / "out").glob("episode_*.json")).read_text())
+    assert trace["t_elapsed_s"][-1] >= 6.0 and len(trace["action"]) == len(trace["t_elapsed_s"])
+    assert main(["rollout", "--policy", str(tmp_path / "nope.pt"), "--scenes", "1"]) == 2
