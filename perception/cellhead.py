@@ -4,7 +4,8 @@ With ``TraineeConfig.online_layers = "cells"`` only the head's two per-cell laye
 flight (``hidden`` C → H, ReLU, ``out`` H → 5), on inputs that are fixed per scene (the frozen
 context block's output). Run through torch, such a round is mostly framework overhead (autograd
 over a dozen small ops, the optimiser's bookkeeping), so this module does the same arithmetic
-directly, with numpy's matrix products (OpenBLAS, which uses both cores on the big ones):
+directly: numpy's matrix products (OpenBLAS, which uses both cores on the big ones) and, for the
+elementwise loss gradient and Adam, compiled loops (:mod:`perception.kernels`):
 
 * **forward** ``out = relu(x W₁ᵀ + b₁) W₂ᵀ + b₂`` on cells ``x`` ``[N, C]`` (b₁ folded into W₁ as
   a last column, the cells given with a column of ones);
@@ -33,6 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch import nn
+
+from perception import kernels
 
 BETA1, BETA2, EPS = 0.9, 0.999, 1e-8
 """torch.optim.Adam's defaults (also the paper-era DQN/SSD default)."""
@@ -80,11 +83,6 @@ class CellTargets:
                            np.concatenate([t.reg for t in items]), sum(t.n_obj for t in items), neg)
 
 
-def _log_sigmoid(x: np.ndarray) -> np.ndarray:
-    """log σ(x) without overflow: −softplus(−x)."""
-    return -np.logaddexp(np.float32(0.0), -x)
-
-
 def with_ones(x: np.ndarray) -> np.ndarray:
     """Cells ``[..., C]`` → ``[..., C + 1]`` with a last column of ones: the layout the learner
     takes, so that the hidden layer's bias rides in its matrix product (one pass fewer over the
@@ -116,7 +114,13 @@ class CellHead:
         """What Adam updates: the hidden matrix with its bias column, ``out``'s weight and bias
         (numpy views of the module's tensors)."""
         self.lr, self.reg_weight = float(lr), float(reg_weight)
+        self._ones_cache = np.ones(0, np.float32)
         self.reset()
+
+    def _ones(self, n: int) -> np.ndarray:
+        if len(self._ones_cache) != n:
+            self._ones_cache = np.ones(n, np.float32)
+        return self._ones_cache
 
     def reset(self) -> None:
         """Take the module's current weights and forget the optimiser state (moments, step count)."""
@@ -155,25 +159,11 @@ class CellHead:
         h = self.hidden(x)
         out = h @ w2.T
         out += b2
-        logit = out[:, 0]
-        p = 1.0 / (1.0 + np.exp(-logit))
-        q = 1.0 - p
-        log_p, log_q = _log_sigmoid(logit), _log_sigmoid(-logit)
-        pos = t.heat >= 1.0
-        w_neg = (1.0 - t.heat) ** 4
-        if t.neg_weight is not None:
-            w_neg = w_neg * t.neg_weight
-        w_neg[pos] = 0.0
-        n_obj = max(t.n_obj, 1)
-        pos_term = q * q
-        d_pos = -pos_term * (q - 2.0 * p * log_p)
-        pos_term *= log_p
-        p2 = p * p
-        loss = -(pos_term[pos].sum() + (w_neg * p2 * log_q).sum()) / n_obj
-        d_logit = w_neg * p2 * (p - 2.0 * q * log_q)
-        d_logit[pos] = d_pos[pos]
+        neg_weight = self._ones(len(out)) if t.neg_weight is None else t.neg_weight
+        loss, d_logit = kernels.focal_loss_grad(np.ascontiguousarray(out[:, 0]), t.heat, neg_weight,
+                                                float(max(t.n_obj, 1)))
         d_out = np.zeros_like(out)
-        d_out[:, 0] = d_logit / n_obj
+        d_out[:, 0] = d_logit
         if len(t.reg_rows):
             diff = out[t.reg_rows, 1:] - t.reg
             loss = loss + self.reg_weight * np.abs(diff).sum() / len(t.reg_rows)
@@ -187,17 +177,11 @@ class CellHead:
         """One Adam step on the loss over cells ``x`` ``[N, C + 1]``; returns the loss before the step."""
         loss, grads = self.loss_and_grads(x, t)
         self.steps += 1
-        c1 = 1.0 - BETA1 ** self.steps
-        c2_sqrt = np.sqrt(1.0 - BETA2 ** self.steps)
-        step_size = np.float32(self.lr / c1)
+        step_size = self.lr / (1.0 - BETA1 ** self.steps)
+        c2_sqrt = float(np.sqrt(1.0 - BETA2 ** self.steps))
         for p, g, m, v in zip(self.params, grads, self._m, self._v):
-            m *= np.float32(BETA1)
-            m += np.float32(1.0 - BETA1) * g
-            v *= np.float32(BETA2)
-            v += np.float32(1.0 - BETA2) * g * g
-            denom = np.sqrt(v) / np.float32(c2_sqrt)
-            denom += np.float32(EPS)
-            p -= step_size * m / denom
+            kernels.adam_update(p.reshape(-1), np.ascontiguousarray(g).reshape(-1), m.reshape(-1), v.reshape(-1),
+                                step_size, c2_sqrt, BETA1, 1.0 - BETA1, BETA2, 1.0 - BETA2, EPS)
         self._hidden_w[:] = self.w1[:, :-1]          # the module sees the new weights
         self._hidden_b[:] = self.w1[:, -1]
         return loss

@@ -23,6 +23,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from perception import kernels
+
 IOU_THRESHOLD = 0.5
 """COCO's AP50 threshold; the paper's AP (it used SSD's VOC-style AP at 0.5)."""
 MAX_DETS = 100
@@ -148,25 +150,37 @@ def average_precision_dense(boxes: np.ndarray, scores: np.ndarray, gt_boxes: np.
     a positive score), ``gt_boxes`` ``[V, 4]`` (NaN rows: not visible). Equal to
     :func:`average_precision_flat` on the non-empty slots in slot order, without its sorting by
     view. ``presorted``: the caller guarantees that each view's non-empty slots are already in
-    descending score order (the detector's output is), so the per-view sort is skipped."""
-    boxes = np.asarray(boxes, dtype=np.float64)
-    scores = np.asarray(scores, dtype=np.float64)
+    descending score order (the detector's output is); the per-view sort is then skipped and
+    the work done in one compiled loop (:func:`perception.kernels.average_precision_presorted`).
+    Detections are compared in float64, as the flat form does."""
+    boxes, scores = np.asarray(boxes), np.asarray(scores)
     if boxes.ndim != 3 or boxes.shape[2] != 4 or scores.shape != boxes.shape[:2]:
         raise ValueError(f"boxes must be [V, K, 4] and scores [V, K], got {boxes.shape} and {scores.shape}")
     gt = _check_boxes("gt_boxes", gt_boxes, allow_nan=True)
     if len(gt) != len(scores):
         raise ValueError(f"gt_boxes has {len(gt)} rows for {len(scores)} views of detections")
+    if max_dets < 1:
+        raise ValueError(f"max_dets must be at least 1, got {max_dets}")
+    if presorted:        # the compiled loop (perception.kernels), same result as the code below
+        q, status = kernels.average_precision_presorted(
+            np.ascontiguousarray(boxes, dtype=np.float64), np.ascontiguousarray(scores, dtype=np.float64),
+            gt, max_dets, IOU_THRESHOLD)
+        if status:
+            raise ValueError({1: "detection boxes and scores must be finite",
+                              2: "a detection box has x2 < x1 or y2 < y1",
+                              3: "no view has a ground-truth box: AP is undefined"}[status])
+        return float(q.mean())
+    boxes, scores = boxes.astype(np.float64), scores.astype(np.float64)
     if not np.isfinite(scores).all() or not np.isfinite(boxes).all():
         raise ValueError("detection boxes and scores must be finite")
     if ((boxes[..., 2] < boxes[..., 0]) | (boxes[..., 3] < boxes[..., 1]))[scores > 0].any():
         raise ValueError("a detection box has x2 < x1 or y2 < y1")
     has_gt, n_gt = _ground_truth(gt, max_dets)
-    if not presorted:
-        order = np.argsort(-scores, axis=1, kind="stable")   # per view, best first; ties in slot order
-        scores = np.take_along_axis(scores, order, axis=1)
-        boxes = np.take_along_axis(boxes, order[..., None], axis=1)
+    order = np.argsort(-scores, axis=1, kind="stable")       # per view, best first; ties in slot order
+    scores = np.take_along_axis(scores, order, axis=1)
+    boxes = np.take_along_axis(boxes, order[..., None], axis=1)
     valid = scores > 0.0
-    valid[:, max_dets:] = False
+    valid &= np.cumsum(valid, axis=1) <= max_dets            # each view's max_dets best
     iou = box_iou(boxes, np.nan_to_num(gt)[:, None, :])
     match = valid & has_gt[:, None] & (iou >= IOU_THRESHOLD)
     tp = match & (np.cumsum(match, axis=1) == 1)             # the first match of each view

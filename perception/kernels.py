@@ -1,0 +1,226 @@
+"""Compiled (numba) loops for the trainee's small per-step work.
+
+An environment step of the default trainee does two matrix products worth of arithmetic and then
+hundreds of tiny array operations (peak picking over 31 × 441 cells, duplicate suppression of 10
+boxes per view, the AP of 300 detections, the focal loss of 1,764 cells, Adam on 2,600 weights),
+each costing numpy's per-call overhead more than its arithmetic. These loops do the same work in
+one compiled call each (``numba.njit``, compiled on first use and cached on disk).
+
+Every kernel has a numpy reference in :mod:`perception.detector`, :mod:`perception.metrics` or
+:mod:`perception.cellhead` and is tested against it (``tests/perception/test_kernels.py``): peaks,
+boxes kept and AP are identical (the AP also against pycocotools); the loss gradient and Adam agree to
+float rounding (the same formulas; ``exp``/``log`` may round the last bit differently).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+RECALL_THRESHOLDS = np.linspace(0.0, 1.0, 101)
+EPS64 = float(np.spacing(1.0))
+
+
+@njit(cache=True)
+def _insert_sorted(top: np.ndarray, idx: np.ndarray, n: int, v: float, c: int) -> int:
+    """Insert value ``v`` of cell ``c`` into the descending list ``top``/``idx`` holding ``n``
+    entries (capacity ``len(top)``), after any equal value; returns the new count."""
+    k = top.shape[0]
+    pos = min(n, k)
+    while pos > 0 and top[pos - 1] < v:
+        pos -= 1
+    if pos >= k:
+        return n
+    for q in range(min(n, k - 1), pos, -1):
+        top[q] = top[q - 1]
+        idx[q] = idx[q - 1]
+    top[pos] = v
+    idx[pos] = c
+    return min(n + 1, k)
+
+
+@njit(cache=True)
+def peak_topk(logits: np.ndarray, g: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per view of ``logits`` float32 ``[B, g·g]``: the ``k`` best cells that are a maximum of
+    their 3 × 3 neighbourhood (no neighbour larger), best first, ties by lower index; then, if a
+    view has fewer peaks, its non-peak cells in index order. Returns the cells int64 ``[B, k]`` and
+    their logits ``[B, k]`` (``-inf`` for non-peaks). A NaN logit, or a NaN beside a cell, is
+    never a peak. As :func:`perception.detector.peak_cells` before its sigmoid."""
+    n_views, n_cells = logits.shape
+    idx = np.zeros((n_views, k), np.int64)
+    top = np.full((n_views, k), -np.inf, np.float32)
+    rows = np.empty((g, g), np.float32)          # 3-wide maximum along each row
+    is_peak = np.zeros(n_cells, np.bool_)
+    lv = np.empty(n_cells, np.float32)
+    for b in range(n_views):
+        for c in range(n_cells):
+            x = logits[b, c]
+            lv[c] = np.inf if x != x else x          # a NaN blocks its neighbours, as numpy's maximum
+        for i in range(g):
+            base = i * g
+            for j in range(g):
+                m = lv[base + j]
+                if j > 0:
+                    m = max(m, lv[base + j - 1])
+                if j < g - 1:
+                    m = max(m, lv[base + j + 1])
+                rows[i, j] = m
+        n = 0
+        is_peak[:] = False
+        for i in range(g):
+            for j in range(g):
+                c = i * g + j
+                v = logits[b, c]
+                if v < rows[i, j] or (i > 0 and v < rows[i - 1, j]) or (i < g - 1 and v < rows[i + 1, j]) or v != v:
+                    continue
+                is_peak[c] = True
+                n = _insert_sorted(top[b], idx[b], n, v, c)
+        c = 0
+        while n < k and c < n_cells:           # fewer peaks than k: pad with non-peaks in order
+            if not is_peak[c]:
+                idx[b, n] = c
+                top[b, n] = -np.inf
+                n += 1
+            c += 1
+    return idx, top
+
+
+@njit(cache=True)
+def suppress_duplicates(boxes: np.ndarray, scores: np.ndarray, max_iou: float, max_containment: float) -> np.ndarray:
+    """Greedy duplicate suppression per view, as :func:`perception.detector.suppress_duplicates`
+    (float32 arithmetic, the same comparisons without divisions). Returns the new scores."""
+    n_views, k = scores.shape
+    t_iou, t_in, eps = np.float32(max_iou), np.float32(max_containment), np.float32(1e-9)
+    out = scores.copy()
+    for b in range(n_views):
+        for i in range(k):
+            if not out[b, i] > 0:
+                continue
+            ax1, ay1, ax2, ay2 = boxes[b, i, 0], boxes[b, i, 1], boxes[b, i, 2], boxes[b, i, 3]
+            area_i = (ax2 - ax1) * (ay2 - ay1)
+            for j in range(i + 1, k):
+                if not out[b, j] > 0:
+                    continue
+                bx1, by1, bx2, by2 = boxes[b, j, 0], boxes[b, j, 1], boxes[b, j, 2], boxes[b, j, 3]
+                iw = max(min(ax2, bx2) - max(ax1, bx1), np.float32(0.0))
+                ih = max(min(ay2, by2) - max(ay1, by1), np.float32(0.0))
+                inter = iw * ih
+                area_j = (bx2 - bx1) * (by2 - by1)
+                union = area_i + area_j - inter
+                if inter > t_iou * max(union, eps) or inter > t_in * max(area_j, eps):
+                    out[b, j] = np.float32(0.0)
+    return out
+
+
+@njit(cache=True)
+def average_precision_presorted(boxes: np.ndarray, scores: np.ndarray, gt: np.ndarray, max_dets: int,
+                                iou_threshold: float) -> tuple[np.ndarray, int]:
+    """AP@``iou_threshold`` from the detector's slots (``boxes`` float64 ``[V, K, 4]``, ``scores``
+    ``[V, K]``, a score ≤ 0 an empty slot, each view's non-empty slots best first) against ``gt``
+    float64 ``[V, 4]`` (NaN rows: no subject), as :func:`perception.metrics.average_precision_dense`
+    with ``presorted``. Returns ``(q, status)``: the interpolated precision at the 101 recall
+    thresholds (AP is its mean, taken by numpy as the reference does) and status 0 ok, 1 a
+    non-finite box or score, 2 an inverted box, 3 no ground truth (AP undefined)."""
+    n_views, k = scores.shape
+    q = np.zeros(len(RECALL_THRESHOLDS), np.float64)
+    n_gt = 0
+    for v in range(n_views):
+        if not (gt[v, 0] != gt[v, 0] or gt[v, 1] != gt[v, 1] or gt[v, 2] != gt[v, 2] or gt[v, 3] != gt[v, 3]):
+            n_gt += 1
+    s = np.empty(n_views * k, np.float64)
+    tp = np.zeros(n_views * k, np.bool_)
+    n = 0
+    for v in range(n_views):
+        has_gt = not (gt[v, 0] != gt[v, 0] or gt[v, 1] != gt[v, 1] or gt[v, 2] != gt[v, 2] or gt[v, 3] != gt[v, 3])
+        matched = False
+        rank = 0
+        for i in range(k):
+            sc = np.float64(scores[v, i])
+            x1, y1 = np.float64(boxes[v, i, 0]), np.float64(boxes[v, i, 1])
+            x2, y2 = np.float64(boxes[v, i, 2]), np.float64(boxes[v, i, 3])
+            if not (np.isfinite(sc) and np.isfinite(x1) and np.isfinite(y1) and np.isfinite(x2) and np.isfinite(y2)):
+                return q, 1
+            if not sc > 0.0:
+                continue
+            if x2 < x1 or y2 < y1:
+                return q, 2
+            rank += 1
+            if rank > max_dets:                # COCO keeps each view's max_dets best
+                continue
+            hit = False
+            if has_gt and not matched:
+                gx1, gy1, gx2, gy2 = gt[v, 0], gt[v, 1], gt[v, 2], gt[v, 3]
+                iw = max(min(x2, gx2) - max(x1, gx1), 0.0)
+                ih = max(min(y2, gy2) - max(y1, gy1), 0.0)
+                inter = iw * ih
+                union = (x2 - x1) * (y2 - y1) + (gx2 - gx1) * (gy2 - gy1) - inter
+                iou = inter / union if union > 0.0 else 0.0
+                if iou >= iou_threshold:
+                    hit = True
+                    matched = True
+            s[n] = sc
+            tp[n] = hit
+            n += 1
+    if n_gt == 0:
+        return q, 3
+    if n == 0:
+        return q, 0
+    order = np.argsort(-s[:n], kind="mergesort")
+    precision = np.empty(n, np.float64)
+    recall = np.empty(n, np.float64)
+    tps, fps = 0.0, 0.0
+    for u in range(n):
+        if tp[order[u]]:
+            tps += 1.0
+        else:
+            fps += 1.0
+        recall[u] = tps / n_gt
+        precision[u] = tps / (tps + fps + EPS64)
+    for u in range(n - 2, -1, -1):
+        if precision[u + 1] > precision[u]:
+            precision[u] = precision[u + 1]
+    inds = np.searchsorted(recall, RECALL_THRESHOLDS)
+    for r in range(len(inds)):
+        if inds[r] < n:
+            q[r] = precision[inds[r]]
+    return q, 0
+
+
+@njit(cache=True)
+def focal_loss_grad(logit: np.ndarray, heat: np.ndarray, neg_weight: np.ndarray, n_obj: float) -> tuple[float, np.ndarray]:
+    """CenterNet's penalty-reduced focal loss (α = 2, β = 4) over cells and its derivative per
+    logit, both divided by ``n_obj``; ``neg_weight`` multiplies the negative terms (ones for none).
+    The formulas of :meth:`perception.cellhead.CellHead.loss_and_grads`."""
+    n = logit.shape[0]
+    grad = np.empty(n, np.float32)
+    loss = 0.0
+    one, two = np.float32(1.0), np.float32(2.0)
+    for c in range(n):
+        x = logit[c]
+        p = one / (one + np.exp(-x))
+        q = one - p
+        soft = np.log1p(np.exp(-abs(x)))
+        log_p = -(max(-x, np.float32(0.0)) + soft)      # log σ(x), stably
+        log_q = -(max(x, np.float32(0.0)) + soft)       # log σ(−x)
+        if heat[c] >= one:
+            loss -= q * q * log_p
+            grad[c] = -q * q * (q - two * p * log_p) / n_obj
+        else:
+            w = (one - heat[c]) ** 4 * neg_weight[c]
+            loss -= w * p * p * log_q
+            grad[c] = w * p * p * (p - two * q * log_q) / n_obj
+    return loss / n_obj, grad
+
+
+@njit(cache=True)
+def adam_update(p: np.ndarray, g: np.ndarray, m: np.ndarray, v: np.ndarray, step_size: float, c2_sqrt: float,
+                beta1: float, one_minus_beta1: float, beta2: float, one_minus_beta2: float, eps: float) -> None:
+    """One Adam step in place on flat float32 arrays (``m``, ``v`` the moments):
+    ``m ← β₁m + (1 − β₁)g``, ``v ← β₂v + (1 − β₂)g²``, ``p ← p − step_size · m / (√v / c2_sqrt + eps)``,
+    torch.optim.Adam's formula; every constant is rounded to float32 first, as numpy would."""
+    b1, c1 = np.float32(beta1), np.float32(one_minus_beta1)
+    b2, c2 = np.float32(beta2), np.float32(one_minus_beta2)
+    s, r, e = np.float32(step_size), np.float32(c2_sqrt), np.float32(eps)
+    for i in range(p.shape[0]):
+        m[i] = m[i] * b1 + c1 * g[i]
+        v[i] = v[i] * b2 + c2 * g[i] * g[i]
+        p[i] -= s * m[i] / (np.sqrt(v[i]) / r + e)
