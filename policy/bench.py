@@ -3,8 +3,10 @@
 Scene supply is amortised: the scenes are rendered (or loaded from the cache) before timing
 starts, as over a long training run where every pool scene is rendered once. ``steps_per_s`` is
 measured under the heuristic policy, which trains on nearly every step (the trainee's worst
-case); ``steps_per_s_random`` under the paper's random policy. ``share_*`` split one env's step
-time into trainee (training, AP, detection), tracker, state drawing, scene supply and the rest.
+case); ``steps_per_s_random`` under the paper's random policy. The single env leaves numpy's BLAS
+its default of one thread per core; ``steps_per_s_vec`` runs two async workers of one BLAS thread
+each, under random actions. ``share_*`` split one env's step time into trainee (training, AP,
+detection), tracker, state drawing, scene supply and the rest.
 The paper's environment ran at about 1 step/s (≈ 1 s of GPU time per AP evaluation).
 """
 from __future__ import annotations
