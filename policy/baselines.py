@@ -51,19 +51,22 @@ class HeuristicConfig:
     @classmethod
     def for_platform(cls, platform: str) -> "HeuristicConfig":
         """Settings chosen on validation scenes VAL_SEEDS[:3], 90 s episodes
-        (``scripts/tune_heuristic.py A|B``; mean AP gain at 60 s / 90 s, clicks in 90 s):
+        (``scripts/tune_heuristic.py A|B``; mean AP gain at 60 s / 90 s, clicks in 90 s), re-run for
+        the "cells" trainee (issue #4):
 
-        * A: (refresh_moves, max_stays) = (2, 3): 0.30 / 0.30 / 12, against (1, 3) 0.33 / 0.32 / 18,
-          (2, 1) 0.22 / 0.30 / 13, (4, 3) 0.27 / 0.35 / 9, (1, 1) 0.27 / 0.32 / 19, (4, 1) 0.17 / 0.29 / 11.
-        * B: (1, 0): 0.25 / 0.31 / 15, against (2, 1) 0.26 / 0.24 / 8, (2, 0) 0.23 / 0.26 / 12,
-          (1, 3) 0.16 / 0.32 / 8, (2, 3) 0.18 / 0.29 / 6, (4, 0) 0.29 / 0.14 / 11. With t_train = 2.5 s a
-          stay costs as much as a move that trains, so staying buys nothing that moving does not.
+        * A: (refresh_moves, max_stays) = (2, 3): 0.26 / 0.45 / 12, against (1, 3) 0.30 / 0.48 / 18,
+          (2, 0) 0.30 / 0.37 / 15, (2, 1) 0.29 / 0.32 / 13, (4, 0) 0.14 / 0.39 / 13, (1, 0) 0.27 / 0.30 / 20:
+          kept (the whole-head trainee chose it too; (1, 3) gains a little for 50 % more clicks).
+        * B: (2, 1): 0.30 / 0.30 / 8, against (1, 0) 0.24 / 0.29 / 15 (the whole-head choice),
+          (2, 0) 0.29 / 0.27 / 12, (1, 3) 0.25 / 0.24 / 9, (4, 3) 0.18 / 0.30 / 5, (4, 0) 0.10 / 0.27 / 11:
+          (2, 1) is better on all three. (With the whole head, (1, 0) won: 0.25 / 0.31 / 15 against
+          (2, 1)'s 0.26 / 0.24 / 8.)
 
         Three scenes are few: read these as coarse choices."""
         if platform == "A":
             return cls(refresh_moves=2, max_stays=3)
         if platform == "B":
-            return cls(refresh_moves=1, max_stays=0)
+            return cls(refresh_moves=2, max_stays=1)
         raise ValueError(f"unknown platform {platform!r}: use 'A' or 'B'")
 
 
