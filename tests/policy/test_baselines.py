@@ -37,8 +37,10 @@ def test_heuristic_rules():
 
 
 def test_platform_settings():
-    assert make_policy("heuristic", platform="B").cfg.max_stays == 0
+    b = make_policy("heuristic", platform="B").cfg
+    assert (b.refresh_moves, b.max_stays) == (2, 1)          # chosen on validation scenes
     assert make_policy("heuristic", platform="A").cfg == HeuristicConfig.for_platform("A")
+    assert (HeuristicConfig.for_platform("A").refresh_moves, HeuristicConfig.for_platform("A").max_stays) == (2, 3)
     import pytest
     with pytest.raises(ValueError, match="platform 'C'"):
         make_policy("heuristic", platform="C")
