@@ -38,7 +38,7 @@ from torch import nn
 from perception import kernels
 
 BETA1, BETA2, EPS = 0.9, 0.999, 1e-8
-"""torch.optim.Adam's defaults (also the paper-era DQN/SSD default)."""
+"""torch.optim.Adam's defaults (Kingma & Ba, 2015), which the trainee uses."""
 
 
 @dataclass(frozen=True)
