@@ -145,12 +145,6 @@ class CellHead:
         """Hidden activations ``[N, H]`` → offset x, y, log w, log h ``[N, 4]`` (the other outputs)."""
         return h @ self.params[1][1:].T + self.params[2][1:]
 
-    def forward(self, x: np.ndarray) -> np.ndarray:
-        """Cells ``x`` ``[N, C + 1]`` → ``[N, 5]`` (objectness logit, offset x, y, log w, log h)."""
-        out = self.hidden(x) @ self.params[1].T
-        out += self.params[2]
-        return out
-
     # ------------------------------------------------------------------------------- training
     def loss_and_grads(self, x: np.ndarray, t: CellTargets) -> tuple[float, list[np.ndarray]]:
         """The detection loss on cells ``x`` ``[N, C + 1]`` and its gradient for each of

@@ -168,13 +168,6 @@ def frames_to_tensor(frames: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(frames)).permute(0, 3, 1, 2).float()
 
 
-def decode(out: torch.Tensor, cfg: DetectorConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`decode_numpy` on a torch head output; returns torch tensors."""
-    with torch.no_grad():
-        boxes, scores = decode_numpy(out.detach().numpy(), cfg)
-    return torch.from_numpy(boxes), torch.from_numpy(scores)
-
-
 def decode_numpy(o: np.ndarray, cfg: DetectorConfig) -> tuple[np.ndarray, np.ndarray]:
     """Head output float32 ``[B, L, 5]`` → boxes ``[B, K, 4]`` (pixels, clipped) and scores ``[B, K]``.
 

@@ -120,7 +120,7 @@ class ViewCache:
     reuse it across episodes and ``reset()``.
     """
 
-    backbone_key: int
+    owner_key: int
     """Identity of the trainee that made it (a cache from another trainee is refused)."""
     features: torch.Tensor | None = None
     """With ``online_layers = "all"``: float32 ``[V, C, G, G]`` (channels-last in memory), the
@@ -278,7 +278,7 @@ class Trainee:
             dst.features[slot] = src.features[view_index]
 
     def _check_cache(self, cache: ViewCache) -> None:
-        if not isinstance(cache, ViewCache) or cache.backbone_key != self._key:
+        if not isinstance(cache, ViewCache) or cache.owner_key != self._key:
             raise ValueError("cache was not made by this trainee's prepare_views")
 
     def _indices(self, cache: ViewCache, view_indices) -> np.ndarray:

@@ -94,7 +94,7 @@ class EnvConfig:
     """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50
     evaluation seeds. Validation seeds are accepted too (for tuning; never tune on evaluation)."""
     memory_scenes: int = 16
-    """Rendered scenes kept in memory (policy.scenes), and as many scenes' backbone features
+    """Rendered scenes kept in memory (policy.scenes), and as many scenes' trainee caches
     (≈ 15 MB each)."""
     disk: DiskConfig = field(default_factory=DiskConfig)
     """θ, d, orbits, Δα (flight.geometry)."""
@@ -177,7 +177,7 @@ class CuriosityEnv(gym.Env):
             scene_seed = self._eval_seeds[self._episode % len(self._eval_seeds)]
         self._episode += 1
         self.views = self.scenes.get(scene_seed)
-        if scene_seed in self._feature_caches:          # backbone features: once per scene
+        if scene_seed in self._feature_caches:          # the trainee's inputs: once per scene
             self._feature_caches.move_to_end(scene_seed)
         else:
             self._feature_caches[scene_seed] = self.trainee.prepare_views(self.views.rgb)

@@ -50,14 +50,16 @@ def test_loss_and_gradient_match_torch_autograd(ignore):
         np.testing.assert_allclose(g, e.numpy(), rtol=1e-4, atol=1e-6)
 
 
-def test_forward_matches_the_module():
+def test_objectness_and_regression_match_the_module():
     rng = np.random.default_rng(2)
     x, _ = _batch(rng, n_views=3)
     ref, mine = _heads(3)
     cell = CellHead(mine.hidden, mine.out, lr=1e-2)
     with torch.no_grad():
         expect = ref.cells(x).reshape(-1, 5).numpy()
-    np.testing.assert_allclose(cell.forward(with_ones(x.reshape(-1, x.shape[-1]).numpy())), expect, rtol=1e-5, atol=1e-5)
+    h = cell.hidden(with_ones(x.reshape(-1, x.shape[-1]).numpy()))
+    np.testing.assert_allclose(cell.objectness(h), expect[:, 0], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(cell.regression(h), expect[:, 1:], rtol=1e-5, atol=1e-5)
 
 
 def test_twenty_adam_steps_follow_torch_adam_and_write_into_the_module():

@@ -8,7 +8,7 @@ import pytest
 import torch
 from torch.nn import functional as F
 
-from perception.detector import Backbone, DetectorConfig, Head, decode, make_targets
+from perception.detector import Backbone, DetectorConfig, Head, decode_numpy, make_targets
 from perception.trainee import stack_targets
 
 
@@ -57,7 +57,7 @@ def test_numpy_decode_matches_the_torch_reference(out_stride):
     out = torch.randn(12, cfg.grid ** 2, 5)
     out[:, :, 0] = F.avg_pool2d(torch.randn(12, 1, cfg.grid, cfg.grid) * 6, 3, 1, 1).reshape(12, -1)
     out[:, :, 3:] += 1.5
-    boxes, scores = decode(out, cfg)
+    boxes, scores = (torch.from_numpy(a) for a in decode_numpy(out.numpy(), cfg))
     ref_boxes, ref_scores = _torch_decode(out, cfg)
     assert boxes.shape == (12, cfg.top_k, 4) and scores.shape == (12, cfg.top_k)
     kept = ref_scores > 0  # rows past a view's last peak have score 0 in any order: not compared
