@@ -243,6 +243,23 @@ class Trainee:
             raise ValueError(f"frames must have shape [V, N, N, 3] with V ≥ 1, got {frames.shape}")
         return self._features(frames)
 
+    def adopt_views(self, inputs: np.ndarray) -> ViewCache:
+        """A cache of this trainee from ``inputs``, the array another process's trainee with the
+        same settings and weights made with :meth:`prepare_views` (``ViewCache.frozen`` with
+        "cells", ``ViewCache.features`` as numpy with "all"). Shapes and dtype are checked; the
+        caller checks the values (e.g. one view against its own :meth:`prepare_views`)."""
+        if getattr(self, "_view_shape", None) is None:       # one view's shape, from a probe frame
+            probe = self._features(np.zeros((1, *(self.cfg.detector.image_size,) * 2, 3), np.uint8))
+            self._view_shape = tuple((probe.frozen if self._cells_only else probe.features).shape[1:])
+        arr = np.asarray(inputs)
+        if arr.dtype != np.float32 or arr.shape[1:] != self._view_shape or not len(arr):
+            raise ValueError(f"inputs must be float32 [V, {', '.join(map(str, self._view_shape))}] with V ≥ 1, "
+                             f"got {arr.dtype} {arr.shape}")
+        if self._cells_only:
+            return ViewCache(self._key, frozen=np.ascontiguousarray(arr))
+        feats = torch.from_numpy(np.ascontiguousarray(arr)).contiguous(memory_format=torch.channels_last)
+        return ViewCache(self._key, features=feats)
+
     def subset(self, cache: ViewCache, view_indices, spare: int = 0) -> ViewCache:
         """A cache of only the given views, in the given order, stored contiguously, plus ``spare``
         empty slots at the end for :meth:`copy_view`: view ``i`` of the result is view

@@ -15,19 +15,33 @@ a      name       effect
 =====  =========  =======================================================================
 0      stay       a training round on the tracked box, if there is one
 1      request    the operator's box for the view (the visible ground truth, or "nothing to
-                  annotate"); a training round on it; the tracker starts on it
+                  annotate"); a training round on it; the tracker starts on it, and the
+                  tracked box is the operator's box (see below)
 2      left       a training round on the current view if tracked, then α ← α + Δα
 3      right      ... then α ← α − Δα (α wraps at 360°)
 4      forward    ... then r ← r − Δr if r > r_min (else the drone stays where it is)
 5      backward   ... then r ← r + Δr if r < r_max
 =====  =========  =======================================================================
 
-After every action the tracker is updated on the new view (Algorithm 1, last line); when it gives
-up the box is gone. Episodes start at α = 0, r = r_max, not tracking, with the trainee reset to its
+A move trains on the view it leaves (``v_i``, the view the box was tracked in), never on the view
+it arrives at. After every action but a request the tracker is updated on the new view (Algorithm
+1, last line); when it gives up the box is gone. After a request the tracker starts on the
+operator's box and that box is ``b_track`` as it is: Algorithm 1's updateTracker on the same view
+would only re-locate the box it was just given (our choice: the state then shows what the
+operator drew). Episodes start at α = 0, r = r_max, not tracking, with the trainee reset to its
 base model.
 
+**Scenes.** Training mode draws from the training pool (:func:`policy.scenes.training_pool`);
+evaluation mode takes ``eval_seeds[seed % len(eval_seeds)]`` on ``reset(seed=seed)`` and the next
+one in the list on ``reset()`` without a seed, so a seed always gives the same scene.
+``options={"scene_seed": s}`` picks a scene directly, but the split is kept whatever the path: a
+training env refuses any seed outside ``TRAIN_SEEDS`` and an evaluation env any seed outside
+``EVAL_SEEDS`` and ``VAL_SEEDS`` (validation scenes are for tuning).
+
 Training-mode reward views are drawn again until at least one shows the subject (AP is
-undefined otherwise).
+undefined otherwise) and P_0 is below the win threshold (an episode won before its first step
+teaches nothing): after ``MAX_VIEW_DRAWS`` draws the env takes another pool scene, and a forced
+``scene_seed`` that cannot be fixed that way is an error.
 
 **Time** ``t_i`` per :mod:`flight.timing`; ``info["t_elapsed"]`` accumulates it.
 
@@ -40,9 +54,11 @@ Evaluation mode (``mode="eval"``): AP over all 180 views; no win; *truncated* on
 time reaches ``eval_seconds`` (300 s, the paper's battery limit; a limit of time, not a state of
 the game, hence truncation).
 
-``info`` carries ``ap``, ``p0``, ``t_i``, ``t_elapsed``, ``clicks``, ``tracking``, ``trained``,
-``annotated``, ``orbit``, ``angle``, ``scene_seed`` and the reward terms (``r_l``, ``r_behave``,
-``r_time``, ``r_n``, ``reward``, ``win``).
+``info`` carries ``ap``, ``p0``, ``t_i``, ``t_elapsed``, ``clicks``, ``tracking``, ``trained``
+(a training round ran), ``trained_view`` (the view index ``k·30 + j`` it trained on, −1 when none),
+``annotated`` (a request the operator answered with a box; False on every other step), ``orbit``,
+``angle``, ``scene_seed`` and the reward terms (``r_l``, ``r_behave``, ``r_time``, ``r_n``,
+``reward``, ``win``).
 """
 from __future__ import annotations
 
@@ -61,11 +77,19 @@ from perception.metrics import average_precision_dense
 from perception.tracker import Tracker, TrackerConfig
 from perception.trainee import Trainee, TraineeConfig
 from policy.reward import RewardConfig, step_reward
-from policy.scenes import SceneSupply, training_pool
+from policy.prefetch import ScenePrefetcher, check_same_inputs
+from policy.scenes import SceneSupply, SceneViews, training_pool
+from perception.world import seeds as world_seeds
 from policy.state import draw_state, position_vector
 
 VIEW_SIZE = 84
 """The agent's view (paper: 84×84, as in DQN)."""
+MAX_VIEW_DRAWS = 10
+"""Draws of training-mode reward views on one scene before another scene is taken when P_0 already
+reaches the win threshold (ours)."""
+MAX_SCENE_REDRAWS = 100
+"""Pool scenes tried, over an env's life, for a P_0 below the win threshold before giving up (ours:
+a guard against a win threshold no scene can start below)."""
 
 
 @dataclass(frozen=True)
@@ -91,11 +115,16 @@ class EnvConfig:
     n_train_scenes: int = 2000
     """Training episodes draw their scene from this many training seeds (policy.scenes)."""
     eval_seeds: tuple[int, ...] | None = None
-    """Evaluation-mode scene seeds, cycled through episode by episode; None = the first 50
-    evaluation seeds. Validation seeds are accepted too (for tuning; never tune on evaluation)."""
+    """Evaluation-mode scene seeds: ``reset(seed=s)`` plays ``eval_seeds[s % len]``, ``reset()`` the
+    next one; None = the paper's 50 evaluation seeds. Validation seeds are accepted too (for
+    tuning; never tune on evaluation)."""
     memory_scenes: int = 16
     """Rendered scenes kept in memory (policy.scenes), and as many scenes' trainee caches
     (≈ 15 MB each)."""
+    prefetch: bool = True
+    """Prepare the next episode's scene (views and the trainee's inputs) in a worker process while
+    this episode runs (policy.prefetch); False prepares each scene in this process at reset. The
+    episodes are the same either way."""
     disk: DiskConfig = field(default_factory=DiskConfig)
     """θ, d, orbits, Δα (flight.geometry)."""
     trainee_config: TraineeConfig = field(default_factory=TraineeConfig)
@@ -148,67 +177,147 @@ class CuriosityEnv(gym.Env):
         self.tracker = Tracker(TrackerConfig())
         self.scenes = scenes or SceneSupply(VIEW_SIZE, memory_scenes=cfg.memory_scenes)
         self._pool = training_pool(cfg.n_train_scenes) if cfg.mode == "train" else None
-        self._eval_seeds = self._eval_seed_list()
-        self._episode = 0
+        self._eval_seeds = self._eval_seed_list() if cfg.mode == "eval" else ()
+        self._eval_index = -1
+        self._scene_rng: np.random.Generator | None = None
+        self._next_scene: int | None = None
+        self._scene_redraws = 0
+        self._prefetch = None
+        if cfg.prefetch and self.trainee.meta.get("source") != "modules":
+            self._prefetch = ScenePrefetcher(VIEW_SIZE, self.scenes.cache_dir, self.scenes.n_obs, self.trainee.cfg)
         self._feature_caches: OrderedDict = OrderedDict()
         self.profile_s: dict[str, float] = defaultdict(float)
         self._state = np.zeros((VIEW_SIZE, VIEW_SIZE, 5), np.uint8)
 
     def _eval_seed_list(self) -> tuple[int, ...]:
-        from perception.world import seeds as world_seeds
         if self.cfg.eval_seeds is None:
             return tuple(int(s) for s in world_seeds.EVAL_SEEDS[:50])
-        for s in self.cfg.eval_seeds:   # validation seeds serve for tuning, evaluation seeds for results
-            if int(s) not in world_seeds.EVAL_SEEDS and int(s) not in world_seeds.VAL_SEEDS:
-                raise ValueError(f"scene seed {s} is not an evaluation seed ({world_seeds.EVAL_SEEDS}) "
-                                 f"nor a validation seed ({world_seeds.VAL_SEEDS})")
+        if not self.cfg.eval_seeds:
+            raise ValueError("EnvConfig.eval_seeds is empty: give at least one evaluation or validation seed")
+        for s in self.cfg.eval_seeds:
+            self._check_scene_seed(int(s))
         return tuple(int(s) for s in self.cfg.eval_seeds)
+
+    def _check_scene_seed(self, seed: int) -> int:
+        """``seed`` if this mode may use it, else ValueError: training never sees an evaluation or
+        validation scene, evaluation never a training scene."""
+        if self.cfg.mode == "train":
+            if seed not in world_seeds.TRAIN_SEEDS:
+                raise ValueError(f"scene seed {seed} is not a training seed ({world_seeds.TRAIN_SEEDS}): a training "
+                                 f"env never sees evaluation or validation scenes (use mode='eval' for those)")
+        elif seed not in world_seeds.EVAL_SEEDS and seed not in world_seeds.VAL_SEEDS:
+            raise ValueError(f"scene seed {seed} is not an evaluation seed ({world_seeds.EVAL_SEEDS}) nor a "
+                             f"validation seed ({world_seeds.VAL_SEEDS}): an evaluation env never plays a "
+                             f"{world_seeds.split_of(seed)} scene")
+        return seed
 
     # -- episode ---------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         options = options or {}
         t0 = time.perf_counter()
-        if "scene_seed" in options:
-            scene_seed = int(options["scene_seed"])
+        forced = "scene_seed" in options
+        if forced:
+            scene_seed = self._check_scene_seed(int(options["scene_seed"]))
+            self._next_scene = None
         elif self.cfg.mode == "train":
-            scene_seed = int(self._pool[self.np_random.integers(len(self._pool))])
+            if seed is not None or self._scene_rng is None:   # the scene sequence follows the seed
+                self._scene_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
+                self._next_scene = None
+                if self._prefetch is not None:
+                    self._prefetch.drop_others()
+            scene_seed = self._draw_scene()
         else:
-            scene_seed = self._eval_seeds[self._episode % len(self._eval_seeds)]
-        self._episode += 1
-        self.views = self.scenes.get(scene_seed)
-        if scene_seed in self._feature_caches:          # the trainee's inputs: once per scene
-            self._feature_caches.move_to_end(scene_seed)
-        else:
-            self._feature_caches[scene_seed] = self.trainee.prepare_views(self.views.rgb)
-            while len(self._feature_caches) > self.cfg.memory_scenes:
-                self._feature_caches.popitem(last=False)
-        self.cache = self._feature_caches[scene_seed]
+            self._eval_index = seed % len(self._eval_seeds) if seed is not None else \
+                (self._eval_index + 1) % len(self._eval_seeds)
+            scene_seed = self._eval_seeds[self._eval_index]
+            self._next_scene = self._eval_seeds[(self._eval_index + 1) % len(self._eval_seeds)]
+        self._load_scene(scene_seed)
         self.profile_s["scene"] += time.perf_counter() - t0
-
-        n_views = self.cfg.disk.n_views
         if not self.views.visible.any():
             raise ValueError(f"scene {scene_seed}: the subject is visible from no grid point, AP is undefined")
-        if self.cfg.mode == "train":
-            while True:   # AP needs at least one view with the subject in it
-                self.reward_views = np.sort(self.np_random.choice(n_views, self.cfg.n_reward_views, replace=False))
-                if self.views.visible[self.reward_views].any():
-                    break
-        else:
-            self.reward_views = np.arange(n_views)
+
         self.trainee.reset(seed=int(self.np_random.integers(2**31)))
         self.tracker.reset()
         self.k, self.j = self.cfg.disk.n_orbits - 1, 0
         self.track_box = None
         self.steps, self.clicks, self.t_elapsed = 0, 0, 0.0
-        self._reward_rows = {int(v): i for i, v in enumerate(self.reward_views)}
-        self._reward_cache = self.trainee.subset(self.cache, self.reward_views, spare=1)
-        self._reward_gt = self.views.box[self.reward_views]
-        self.p0 = self.ap = self._score()
-        self.scene_seed = scene_seed
+        self._reward_draws = 0
+        if self.cfg.mode == "train":
+            while not self._draw_reward_views():     # P_0 already wins on every draw: another scene
+                if forced:
+                    raise ValueError(f"scene {scene_seed}: P_0 reaches the win threshold "
+                                     f"{self.cfg.reward.win_ap} on {MAX_VIEW_DRAWS} draws of reward views; "
+                                     f"the episode would be won before its first step")
+                self._scene_redraws += 1
+                if self._scene_redraws > MAX_SCENE_REDRAWS:
+                    raise ValueError(f"P_0 reaches the win threshold {self.cfg.reward.win_ap} on every draw of "
+                                     f"{MAX_SCENE_REDRAWS} pool scenes: check RewardConfig.win_ap")
+                self._load_scene(self._draw_scene())
+        else:
+            self._set_reward_views(np.arange(self.cfg.disk.n_views))
+        if self._prefetch is not None and self._next_scene is not None \
+                and self._next_scene not in self._feature_caches:
+            self._prefetch.request(self._next_scene)
         info = {"ap": self.ap, "p0": self.p0, "t_elapsed": 0.0, "clicks": 0, "tracking": False,
-                "scene_seed": scene_seed, "orbit": self.k, "angle": self.j}
+                "scene_seed": self.scene_seed, "orbit": self.k, "angle": self.j}
         return self._obs(), info
+
+    def _draw_scene(self) -> int:
+        """The next training scene: the one drawn ahead (and prefetched) at the last reset, if any."""
+        scene_seed = self._next_scene
+        if scene_seed is None:
+            scene_seed = int(self._pool[self._scene_rng.integers(len(self._pool))])
+        self._next_scene = int(self._pool[self._scene_rng.integers(len(self._pool))])
+        return scene_seed
+
+    def _load_scene(self, scene_seed: int) -> None:
+        """The scene's views and the trainee's inputs for them: from memory (the last
+        ``memory_scenes`` scenes), from the prefetch worker, or prepared here."""
+        self.scene_seed = scene_seed
+        if scene_seed in self._feature_caches:
+            self._feature_caches.move_to_end(scene_seed)
+            self.views = self.scenes.get(scene_seed)
+        else:
+            got = self._prefetch.take(scene_seed) if self._prefetch is not None else None
+            if got is not None:
+                self.views = SceneViews(scene_seed, got["rgb"], got["box"], got["visible"], got["visible_frac"])
+                self.scenes.put(self.views)
+                cache = self.trainee.adopt_views(got["inputs"])
+                own = self.trainee.prepare_views(self.views.rgb[:1])
+                check_same_inputs(own.frozen if own.frozen is not None else own.features.numpy(),
+                                  got["inputs"][:1], scene_seed)
+            else:
+                self.views = self.scenes.get(scene_seed)
+                cache = self.trainee.prepare_views(self.views.rgb)
+            self._feature_caches[scene_seed] = cache
+            while len(self._feature_caches) > self.cfg.memory_scenes:
+                self._feature_caches.popitem(last=False)
+        self.cache = self._feature_caches[scene_seed]
+
+    def _draw_reward_views(self) -> bool:
+        """Draw the training-mode reward views (at least one showing the subject) until P_0 is below
+        the win threshold; False after ``MAX_VIEW_DRAWS`` draws that all start at a win."""
+        n_views = self.cfg.disk.n_views
+        if not self.views.visible.any():
+            return False
+        for _ in range(MAX_VIEW_DRAWS):
+            while True:   # AP needs at least one view with the subject in it
+                views = np.sort(self.np_random.choice(n_views, self.cfg.n_reward_views, replace=False))
+                if self.views.visible[views].any():
+                    break
+            self._reward_draws += 1
+            self._set_reward_views(views)
+            if self.p0 < self.cfg.reward.win_ap:
+                return True
+        return False
+
+    def _set_reward_views(self, views: np.ndarray) -> None:
+        self.reward_views = views
+        self._reward_rows = {int(v): i for i, v in enumerate(views)}
+        self._reward_cache = self.trainee.subset(self.cache, views, spare=1)
+        self._reward_gt = self.views.box[views]
+        self.p0 = self.ap = self._score()
 
     @property
     def view_index(self) -> int:
@@ -260,14 +369,12 @@ class CuriosityEnv(gym.Env):
         r_m = disk.radius_m(self.k)
         here = self.view_index
         # what this step trains on (Algorithm 1): the operator's box on a request, else the tracked box
-        train_box, start_box, annotated = None, None, True
+        train_box, start_box, annotated = None, None, False
         if action == REQUEST:
             self.clicks += 1
             annotated = bool(self.views.visible[here])
             if annotated:
                 train_box = start_box = self.views.box[here].copy()
-            else:
-                self.track_box = None          # the operator said there is nothing to annotate
         elif self.track_box is not None:      # stay or move: train on the tracked current view
             train_box = self.track_box
         if action == LEFT:
@@ -279,15 +386,18 @@ class CuriosityEnv(gym.Env):
         elif action == BACKWARD and self.k < disk.n_orbits - 1:
             self.k += 1
         trained = train_box is not None
-        if trained:
+        if trained:                            # on v_i, the view the box belongs to
             self._train(here, train_box)
-        # startTracker on a request, then updateTracker(v_{i+1}) (Algorithm 1, last line)
-        if start_box is not None or (action != REQUEST and self.track_box is not None):
-            self.track_box = self._track(here, start_box, self.view_index)
-        else:
-            self.tracker.reset()
+        if action == REQUEST:                  # startTracker on the operator's box, or nothing to track
+            self.track_box = start_box
+            if start_box is None:
+                self.tracker.reset()
+            else:
+                self._track_start(here, start_box)
+        elif self.track_box is not None:       # updateTracker(v_{i+1}) (Algorithm 1, last line)
+            self.track_box = self._track(self.view_index)
         t_i = step_time_s(self.timing, action, r_m=r_m, dr_m=disk.dr_m, dalpha_deg=disk.dalpha_deg,
-                          trained=trained, annotated=annotated)
+                          trained=trained, annotated=annotated or action != REQUEST)
         ap_prev = self.ap
         if trained:                            # the weights changed only if a round ran
             self.ap = self._score()
@@ -302,18 +412,23 @@ class CuriosityEnv(gym.Env):
             truncated = self.t_elapsed >= self.cfg.eval_seconds
         info = {"ap": self.ap, "p0": self.p0, "t_i": t_i, "t_elapsed": self.t_elapsed,
                 "clicks": self.clicks, "tracking": self.track_box is not None, "trained": trained,
-                "annotated": annotated, "orbit": self.k, "angle": self.j, "scene_seed": self.scene_seed,
+                "trained_view": here if trained else -1, "annotated": annotated, "orbit": self.k, "angle": self.j, "scene_seed": self.scene_seed,
                 "action_name": ACTION_NAMES[action], **terms.as_dict()}
         return self._obs(), float(terms.total), terminated, truncated, info
 
-    def _track(self, start_view: int, start_box, new_view: int):
-        """startTracker (when ``start_box`` is given) on ``start_view``, then updateTracker on
-        ``new_view``: the new tracked box, or None when the tracker gives up."""
+    def _track_start(self, view: int, box) -> None:
+        """startTracker on ``view`` with the operator's ``box``."""
         t0 = time.perf_counter()
-        if start_box is not None:
-            self.tracker.init(self.views.rgb[start_view], start_box)
+        self.tracker.init(self.views.rgb[view], box)
+        self.profile_s["tracker"] += time.perf_counter() - t0
+
+    def _track(self, new_view: int):
+        """updateTracker on ``new_view``: the new tracked box, or None when the tracker gives up."""
+        t0 = time.perf_counter()
         box = self.tracker.update(self.views.rgb[new_view])
         self.profile_s["tracker"] += time.perf_counter() - t0
+        if box is None:
+            self.tracker.reset()
         return box
 
     def _obs(self) -> dict:
@@ -324,6 +439,11 @@ class CuriosityEnv(gym.Env):
         position = position_vector(disk.alpha_deg(self.j), disk.radius_m(self.k), disk.r_max_m)
         self.profile_s["state"] += time.perf_counter() - t0
         return {"view": self._state.copy(), "position": position}
+
+    def close(self) -> None:
+        if self._prefetch is not None:
+            self._prefetch.close()
+        super().close()
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -6,7 +6,10 @@ Two caches, both keyed by ``(seed, size)``:
 * in memory, the last ``memory_scenes`` scenes (an 84-px scene is 3.8 MB of pixels);
 * on disk (``cache_dir``, default ``~/.cache/curiosity/scenes``; ``None`` turns it off), one
   compressed ``.npz`` per scene, written atomically. Loading one takes a few milliseconds, against
-  a few hundred for rendering it.
+  a few hundred for rendering it. Each entry carries the world's version
+  (:func:`perception.world.version.world_version`, a hash of the generator's and renderer's code
+  and parameters): an entry of another version is stale, rendered again and overwritten, never
+  served.
 
 Training episodes draw their scene from a fixed pool of ``n_train_scenes`` training seeds (see
 :func:`training_pool`), so over a long run every scene is rendered once and then reused with new
@@ -26,6 +29,7 @@ import numpy as np
 from logs.files import atomic_write
 from perception.world import DiskViews, SceneRenderer, generate_scene
 from perception.world import seeds as world_seeds
+from perception.world.version import world_version
 
 
 def default_cache_dir() -> Path:
@@ -69,7 +73,7 @@ class SceneSupply:
         self.n_obs = n_obs
         self._memory: OrderedDict[int, SceneViews] = OrderedDict()
         self._renderer: SceneRenderer | None = None
-        self.stats = {"memory": 0, "disk": 0, "rendered": 0}
+        self.stats = {"memory": 0, "disk": 0, "rendered": 0, "stale": 0}
 
     def get(self, seed: int) -> SceneViews:
         seed = int(seed)
@@ -81,10 +85,15 @@ class SceneSupply:
         if views is None:
             views = self._render(seed)
             self._save(views)
-        self._memory[seed] = views
+        self.put(views)
+        return views
+
+    def put(self, views: SceneViews) -> None:
+        """Keep ``views`` in memory (a scene another process prepared, or one just loaded)."""
+        self._memory[views.seed] = views
+        self._memory.move_to_end(views.seed)
         while len(self._memory) > self.memory_scenes:
             self._memory.popitem(last=False)
-        return views
 
     def _path(self, seed: int) -> Path | None:
         if self.cache_dir is None:
@@ -98,8 +107,11 @@ class SceneSupply:
             return None
         try:
             with np.load(path) as z:
+                if "version" not in z or str(z["version"]) != world_version():
+                    self.stats["stale"] += 1
+                    return None    # made by other world code: rendered again and overwritten
                 views = SceneViews(seed, z["rgb"], z["box"], z["visible"], z["visible_frac"])
-        except (OSError, KeyError, ValueError):
+        except (OSError, KeyError, ValueError, EOFError):
             return None            # a damaged cache entry is rendered again and overwritten
         self.stats["disk"] += 1
         return views
@@ -109,8 +121,9 @@ class SceneSupply:
         if path is None:
             return
         try:
-            atomic_write(path, lambda f: np.savez_compressed(f, rgb=views.rgb, box=views.box, visible=views.visible,
-                                                             visible_frac=views.visible_frac))
+            atomic_write(path, lambda f: np.savez_compressed(
+                f, version=np.array(world_version()), rgb=views.rgb, box=views.box, visible=views.visible,
+                visible_frac=views.visible_frac))
         except OSError:
             pass                   # an unwritable cache only costs speed
 
