@@ -6,7 +6,8 @@ time since boot (``time_boot_ms``; MAVSDK estimates the speed factor from ATTITU
 ================================  =========  ====================================================
 message                           rate (Hz)  carries
 ================================  =========  ====================================================
-HEARTBEAT                         1          armed flag, PX4 custom mode (AUTO + sub-mode)
+HEARTBEAT                         1          armed flag, PX4 custom mode (AUTO + sub-mode); also
+                                             at once after an auto-disarm
 GLOBAL_POSITION_INT               50         lat/lon, altitudes, NED velocity, heading
 ATTITUDE, ATTITUDE_QUATERNION     50         attitude and body rates
 GPS_RAW_INT                       10         3D fix, 12 satellites
@@ -16,11 +17,21 @@ BATTERY_STATUS                    0.5        4S pack, drains with flight time
 HOME_POSITION                     0.5        home (also on request)
 ================================  =========  ====================================================
 
+Not streamed but sent when something happens: COMMAND_ACK and PARAM_VALUE (answers), STATUSTEXT
+(refusals and notices, in MAVLink 2 chunks: :mod:`flight.sitl.statustext`), the mission protocol's
+MISSION_COUNT / MISSION_ACK (:mod:`flight.sitl.missions`), AUTOPILOT_VERSION and any stream above
+on REQUEST_MESSAGE.
+
 At a speed factor K each stream's sim-time interval is stretched so that no stream exceeds
 ``max_wall_hz`` messages per wall second (200 by default): at K = 20 the 50 Hz streams arrive
 every 0.1 sim seconds, enough for the client's arrival checks, and the load stays flat. The
-heartbeat always keeps at least one per wall second (MAVSDK drops a system after 3 s of silence).
-SET_MESSAGE_INTERVAL changes a stream's rate (0 restores the default, -1 stops it).
+heartbeat keeps at least one per wall second (MAVSDK drops a system after 3 s of silence) unless a
+ground station stops it.
+
+SET_MESSAGE_INTERVAL changes a stream's rate: a positive interval in microseconds, 0 to restore the
+default, -1 (any negative) to stop it. A changed rate takes effect at once: a stopped stream that
+is started again sends on the next physics step, and a faster rate does not wait out the old
+interval. (A stopped stream's next send time is infinite; it is recomputed on every change.)
 """
 from __future__ import annotations
 
@@ -68,7 +79,8 @@ SENSORS_OK = 1 | 2 | 4 | 8 | 32 | 0x10000000
 """SYS_STATUS bits: 3D gyro, accelerometer, magnetometer, absolute pressure, GPS, pre-arm check."""
 _CAPABILITIES = 2 | 8 | 16 | 8192
 """MAV_PROTOCOL_CAPABILITY bits: PARAM_FLOAT 2, COMMAND_INT 8, PARAM_ENCODE_BYTEWISE 16 (PX4's
-integer packing), MAVLINK2 8192. No missions: this vehicle flies commands only."""
+integer packing), MAVLINK2 8192. No MISSION_* bits: this vehicle flies commands and answers the
+mission protocol with empty plans only (:mod:`flight.sitl.missions`)."""
 BATTERY_ENDURANCE_S = 1200.0
 """Flight time from full to the 50 % floor (PX4's SITL battery also stops draining at 50 %)."""
 
@@ -83,6 +95,8 @@ class StreamScheduler:
         self.max_wall_hz = max_wall_hz
         self._rates_hz = dict(DEFAULT_RATES_HZ)
         self._next_s = {msg_id: 0.0 for msg_id in self._rates_hz}
+        self._now_s = 0.0
+        """Sim time of the latest :meth:`due` call (when a re-enabled stream sends next)."""
         self._interval_s: dict[int, float] = {}
         for msg_id in self._rates_hz:
             self._recompute(msg_id)
@@ -111,10 +125,18 @@ class StreamScheduler:
         else:
             self._rates_hz[msg_id] = 1e6 / interval_us
         self._recompute(msg_id)
+        interval = self._interval_s[msg_id]
+        if not math.isfinite(interval):
+            self._next_s[msg_id] = math.inf
+        elif not math.isfinite(self._next_s[msg_id]):
+            self._next_s[msg_id] = self._now_s  # stopped until now: send on the next step
+        else:
+            self._next_s[msg_id] = min(self._next_s[msg_id], self._now_s + interval)
         return True
 
     def due(self, now_s: float) -> list[int]:
         """Streams due at ``now_s`` (each then rescheduled one interval later)."""
+        self._now_s = now_s
         out = []
         for msg_id, t_next in self._next_s.items():
             if now_s >= t_next:
