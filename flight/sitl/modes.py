@@ -10,6 +10,11 @@ used, so a PARAM_SET takes effect at once.
 Modes and the PX4 custom modes reported for them (main 4 = AUTO; sub-mode): HOLD → LOITER (3),
 TAKEOFF → TAKEOFF (2), GOTO → LOITER (3) as PX4 reports a reposition to MAVSDK, RTL → RTL (5),
 LAND → LAND (6).
+
+Auto-disarm on the ground, as PX4's commander does it (``Commander::handleAutoDisarm``): armed and
+never airborne since arming, the vehicle disarms COM_DISARM_PRFLT seconds after arming (no take-off
+came); after a flight it disarms COM_DISARM_LAND seconds after touchdown. :meth:`ModeLogic.tick`
+returns a notice for the operator when it disarms on its own.
 """
 from __future__ import annotations
 
@@ -81,6 +86,12 @@ class ModeLogic:
         self._rtl_phase = "climb"
         self._touchdown_since_s: float | None = None
         self._landed_since_s: float | None = None
+        """Touchdown time after a flight (None: not flown since arming)."""
+        self._armed_at_s: float | None = None
+        """Time of the first step after arming (the pre-flight auto-disarm counts from it)."""
+        self.preflight_disarm_floor_s = 0.0
+        """Least pre-flight auto-disarm delay, s, whatever COM_DISARM_PRFLT says (0: PX4's rule;
+        the SITL raises it with the speed factor, see :mod:`flight.sitl.vehicle_sim`)."""
         self.motors_on = False
 
     # ----------------------------------------------------------------- status
@@ -183,17 +194,15 @@ class ModeLogic:
         return Result.ACCEPTED, f"speed {speed_mps:g} m/s"
 
     # ------------------------------------------------------------------ steps
-    def tick(self, s: VehicleState, now_s: float) -> None:
-        """Advance the mode logic by one physics step (after the step's commands)."""
+    def tick(self, s: VehicleState, now_s: float) -> str | None:
+        """Advance the mode logic by one physics step (after the step's commands). Returns a notice
+        for the operator when the logic disarmed on its own, else None."""
         if not self.armed:
             self.motors_on = False
-            return
+            return None
         if self.landed:
             self.motors_on = self.mode is Mode.TAKEOFF
-            delay = float(self.params["COM_DISARM_LAND"])
-            if self._landed_since_s is not None and delay >= 0 and now_s - self._landed_since_s >= delay:
-                self._disarm()
-            return
+            return self._auto_disarm(now_s)
         target = self.shaper.target
         if self.mode is Mode.TAKEOFF and target is not None and abs(s.down_m - target.down_m) < _TAKEOFF_DONE_M:
             self.mode = Mode.HOLD
@@ -201,6 +210,26 @@ class ModeLogic:
             self._tick_rtl(s)
         if self.mode is Mode.LAND or (self.mode is Mode.RTL and self._rtl_phase == "land"):
             self._tick_descent(s, now_s)
+        return None
+
+    def _auto_disarm(self, now_s: float) -> str | None:
+        """Armed on the ground: disarm once COM_DISARM_LAND (after a flight) or COM_DISARM_PRFLT
+        (never flown since arming) has run out."""
+        if self._landed_since_s is not None:
+            delay = float(self.params["COM_DISARM_LAND"])
+            if delay >= 0 and now_s - self._landed_since_s >= delay:
+                self._disarm()
+                return f"Disarmed by auto-disarm: landed {delay:g} s ago (COM_DISARM_LAND)"
+            return None
+        if self._armed_at_s is None:
+            self._armed_at_s = now_s
+        delay = float(self.params["COM_DISARM_PRFLT"])
+        if delay > 0:
+            delay = max(delay, self.preflight_disarm_floor_s)
+            if now_s - self._armed_at_s >= delay:
+                self._disarm()
+                return f"Disarmed by auto-disarm: no take-off within {delay:g} s of arming (COM_DISARM_PRFLT)"
+        return None
 
     def _tick_rtl(self, s: VehicleState) -> None:
         t = self.shaper.target
@@ -252,3 +281,4 @@ class ModeLogic:
         self.mode = Mode.HOLD
         self.shaper.target = None
         self._landed_since_s = None
+        self._armed_at_s = None

@@ -45,6 +45,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
               "Minimum height of the return leg, m (PX4 default 60; ours is the disk height 30 m)."),
     ParamSpec("COM_DISARM_LAND", MAV_PARAM_TYPE_REAL32, 2.0, -1.0, 20.0,
               "Auto-disarm this long after landing, s; -1 never (PX4 default 2)."),
+    ParamSpec("COM_DISARM_PRFLT", MAV_PARAM_TYPE_REAL32, 10.0, -1.0, 60.0,
+              "Auto-disarm if no take-off this long after arming, s; 0 or less never (PX4 default 10; "
+              "PX4 documents a negative value as off and its commander also skips 0)."),
     ParamSpec("COM_DL_LOSS_T", MAV_PARAM_TYPE_INT32, 10, 5, 300,
               "Ground-link loss timeout, s of vehicle time (PX4 default 10)."),
     ParamSpec("NAV_DLL_ACT", MAV_PARAM_TYPE_INT32, 2, 0, 3,
