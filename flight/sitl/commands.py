@@ -10,7 +10,11 @@ Supported: COMPONENT_ARM_DISARM (400), NAV_TAKEOFF (22), DO_REPOSITION (192, COM
 frames GLOBAL / GLOBAL_INT (AMSL) and GLOBAL_RELATIVE_ALT(_INT), or COMMAND_LONG with degrees in
 p5/p6), DO_SET_MODE (176, PX4 AUTO sub-modes hold, take-off, return, land), NAV_LAND (21),
 NAV_RETURN_TO_LAUNCH (20), DO_CHANGE_SPEED (178), REQUEST_MESSAGE (512),
-REQUEST_AUTOPILOT_CAPABILITIES (520), SET_MESSAGE_INTERVAL (511).
+REQUEST_AUTOPILOT_CAPABILITIES (520), SET_MESSAGE_INTERVAL (511: a positive interval in µs, 0 for
+the default rate, -1 to stop; a stopped stream starts again on a later 0 or positive interval).
+
+A refusal's reason longer than 50 bytes reaches the ground station whole, as chunked STATUSTEXT.
+The mission protocol (MISSION_* messages, not commands) is answered in :mod:`flight.sitl.missions`.
 """
 from __future__ import annotations
 

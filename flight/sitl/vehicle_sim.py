@@ -10,7 +10,14 @@ The link-loss failsafe counts silence in sim time (vehicle time, as PX4), but MA
 heartbeats once per *wall* second whatever the speed factor, so at speed K consecutive heartbeats
 are K sim seconds apart. The timeout actually used is therefore
 ``max(COM_DL_LOSS_T, missed_heartbeats × heartbeat period × K)`` (3 missed heartbeats by default):
-at speed 1 it is PX4's 10 s; at speed 10 it is 30 sim seconds (3 wall seconds).
+at speed 1 it is PX4's 10 s; at speed 10 it is 30 sim seconds (3 wall seconds). The pre-flight
+auto-disarm (COM_DISARM_PRFLT: armed, no take-off) has a wall-time floor for the same reason: a
+client arms and then takes off in wall time, so the delay used is
+``max(COM_DISARM_PRFLT, preflight_disarm_floor_wall_s × K)`` (10 s at speed 1, 40 s at speed 20).
+
+Besides commands and parameters the vehicle answers the mission protocol with empty plans
+(:mod:`flight.sitl.missions`) and sends long STATUSTEXTs in MAVLink 2 chunks
+(:mod:`flight.sitl.statustext`).
 """
 from __future__ import annotations
 
@@ -19,7 +26,7 @@ import select
 import threading
 from dataclasses import dataclass, field
 
-from flight.sitl import commands
+from flight.sitl import commands, missions, statustext
 from flight.sitl.clock import ClockConfig, SimClock
 from flight.sitl.control import Cascade, ControlConfig, SetpointShaper
 from flight.sitl.dynamics import DynamicsConfig, F450Dynamics
@@ -27,7 +34,7 @@ from flight.sitl.failsafe import NAV_DLL_ACT, FailsafeAction, Geofence, Geofence
 from flight.sitl.mavlink_endpoint import EndpointConfig, MavlinkEndpoint
 from flight.sitl.modes import Answer, ModeLogic, Result
 from flight.sitl.params import ParamError, ParamStore
-from flight.sitl.telemetry import StreamScheduler, build
+from flight.sitl.telemetry import MSG_HEARTBEAT, StreamScheduler, build
 
 MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_INFO = 6
@@ -52,6 +59,9 @@ class SitlConfig:
     """How often the ground station sends heartbeats, wall seconds (MAVSDK: 1 s)."""
     missed_heartbeats: int = 3
     """Heartbeats that must be missed before the link counts as lost, whatever the speed factor."""
+    preflight_disarm_floor_wall_s: float = 2.0
+    """Least wall time from arming to the pre-flight auto-disarm, whatever the speed factor (not a
+    PX4 setting: at speed 20 PX4's 10 s would be half a wall second for a client to take off)."""
     max_steps_per_poll: int = 25
     """Physics steps between two looks at the socket when catching up (25 = 0.1 sim s at 250 Hz)."""
 
@@ -60,6 +70,9 @@ class SitlConfig:
             raise ValueError(f"SitlConfig.max_wall_hz must be at least 10, got {self.max_wall_hz}")
         if self.missed_heartbeats < 1:
             raise ValueError(f"SitlConfig.missed_heartbeats must be at least 1, got {self.missed_heartbeats}")
+        if not (math.isfinite(self.preflight_disarm_floor_wall_s) and self.preflight_disarm_floor_wall_s >= 0):
+            raise ValueError("SitlConfig.preflight_disarm_floor_wall_s must be ≥ 0 and finite, "
+                             f"got {self.preflight_disarm_floor_wall_s}")
         if self.max_steps_per_poll < 1:
             raise ValueError(f"SitlConfig.max_steps_per_poll must be at least 1, got {self.max_steps_per_poll}")
         if self.telemetry_speed is not None and not (math.isfinite(self.telemetry_speed) and self.telemetry_speed > 0):
@@ -80,6 +93,7 @@ class SitlVehicle:
         self.shaper = SetpointShaper(cfg.control)
         self.cascade = Cascade(cfg.control)
         self.logic = ModeLogic(self.shaper, self.params)
+        self.logic.preflight_disarm_floor_s = cfg.preflight_disarm_floor_wall_s * self._clock_speed()
         self.failsafe = LinkLossFailsafe(self._link_loss_config())
         self.geofence = Geofence(self._geofence_config())
         speed = cfg.telemetry_speed or (cfg.clock.speed if math.isfinite(cfg.clock.speed) else 1.0)
@@ -89,6 +103,7 @@ class SitlVehicle:
         self.flight_time_s = 0.0
         self.home = (cfg.dynamics.home_lat_deg, cfg.dynamics.home_lon_deg, cfg.dynamics.home_alt_m)
         self.acks_sent = 0
+        self._statustext_id = 0
         self._queued: list[int] = []
         self._next_telemetry_s = 0.0
         self._stop = threading.Event()
@@ -132,12 +147,15 @@ class SitlVehicle:
 
     # -------------------------------------------------------------- messages
     def status_text(self, text: str, severity: int = MAV_SEVERITY_INFO) -> None:
-        self.endpoint.send(self.endpoint.mav.statustext_encode(severity, text.encode()[:50]))
+        """Send ``text`` as STATUSTEXT, in MAVLink 2 chunks if it is longer than 50 bytes."""
+        self._statustext_id = statustext.next_id(self._statustext_id)
+        for data, text_id, seq in statustext.chunks(text, self._statustext_id):
+            self.endpoint.send(self.endpoint.mav.statustext_encode(severity, data, text_id, seq))
 
-    def _for_me(self, msg) -> bool:
+    def _for_me(self, msg, *also_components: int) -> bool:
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
-        return ts in (0, self.cfg.endpoint.system_id) and tc in (0, self.cfg.endpoint.component_id)
+        return ts in (0, self.cfg.endpoint.system_id) and tc in (0, self.cfg.endpoint.component_id, *also_components)
 
     def _handle(self, msg) -> None:
         kind = msg.get_type()
@@ -152,6 +170,13 @@ class SitlVehicle:
         elif kind in ("PARAM_SET", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST"):
             if self._for_me(msg):
                 self._param(msg, kind)
+        elif kind in missions.MESSAGES:
+            if self._for_me(msg, missions.MAV_COMP_ID_MISSIONPLANNER):
+                replies, reason = missions.answer(self.endpoint.mav, msg, src)
+                for reply in replies:
+                    self.endpoint.send(reply)
+                if reason:
+                    self.status_text(reason, MAV_SEVERITY_WARNING)
         elif kind == "PING" and msg.target_system == 0:
             self.endpoint.send(self.endpoint.mav.ping_encode(msg.time_usec, msg.seq, *src))
 
@@ -168,6 +193,7 @@ class SitlVehicle:
             result, text = Result.FAILED, f"command {msg.command} failed: {exc}"
         self.endpoint.send(self.endpoint.mav.command_ack_encode(msg.command, int(result), 0, 0, *src))
         self.acks_sent += 1
+        self._next_telemetry_s = self.scheduler.next_due_s()  # SET_MESSAGE_INTERVAL may have moved it
         if result is not Result.ACCEPTED:
             self.status_text(text, MAV_SEVERITY_WARNING)
 
@@ -196,9 +222,12 @@ class SitlVehicle:
         self.endpoint.send(self.endpoint.mav.param_value_encode(
             name.encode(), value, ptype, len(self.params), self.params.index_of(name)))
 
+    def _clock_speed(self) -> float:
+        """The speed factor that wall-time floors scale with (1 when the clock free-runs)."""
+        return self.cfg.clock.speed if math.isfinite(self.cfg.clock.speed) else 1.0
+
     def _link_loss_config(self) -> LinkLossConfig:
-        speed = self.cfg.clock.speed if math.isfinite(self.cfg.clock.speed) else 1.0
-        floor_s = self.cfg.missed_heartbeats * self.cfg.gcs_heartbeat_period_wall_s * speed
+        floor_s = self.cfg.missed_heartbeats * self.cfg.gcs_heartbeat_period_wall_s * self._clock_speed()
         return LinkLossConfig(loss_timeout_s=max(float(self.params["COM_DL_LOSS_T"]), floor_s),
                               hold_delay_s=float(self.params["COM_FAIL_ACT_T"]),
                               action=NAV_DLL_ACT[int(self.params["NAV_DLL_ACT"])])
@@ -247,7 +276,10 @@ class SitlVehicle:
         self.dyn.step()
         now = self.clock.advance()
         self.state = s = self.dyn.state()
-        self.logic.tick(s, now)
+        notice = self.logic.tick(s, now)
+        if notice:
+            self.status_text(notice)
+            self.endpoint.send(build(self.endpoint.mav, MSG_HEARTBEAT, s, self.logic, self.home, self.flight_time_s))
         action = self.failsafe.update(now, self.logic.in_air)
         if action is not None:
             self._apply_failsafe(action)

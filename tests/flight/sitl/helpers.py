@@ -85,6 +85,20 @@ class RawPeer:
             self.collect(0.05)
         raise AssertionError(f"no {kind} within {timeout_s} s")
 
+    def wait_for_text(self, predicate=lambda text: True, timeout_s: float = 3.0) -> tuple[str, list]:
+        """The oldest whole STATUSTEXT whose text matches, and its chunks. Reassembled as MAVLink 2
+        says: id 0 is a text on its own; otherwise chunks of one id until one shorter than 50 bytes."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            first = self.wait_for("STATUSTEXT", lambda m: m.chunk_seq == 0, max(0.0, deadline - time.monotonic()))
+            parts = [first]
+            while first.id != 0 and len(parts[-1].text.encode()) == 50:
+                parts.append(self.wait_for("STATUSTEXT", lambda m: m.id == first.id and m.chunk_seq == len(parts),
+                                           max(0.1, deadline - time.monotonic())))
+            text = "".join(m.text for m in parts)
+            if predicate(text):
+                return text, parts
+
     def close(self) -> None:
         self.sock.close()
 

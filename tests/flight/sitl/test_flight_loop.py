@@ -1,12 +1,13 @@
 """The autopilot flying the real JSBSim F450, stepped by hand (no sockets involved in the timing)."""
 import math
+import time
 
 import pytest
 
 from flight.sitl.control import ControlConfig, SetpointShaper, Target
 from flight.sitl.dynamics import DynamicsConfig
 from flight.sitl.modes import LandedState, Mode, Result
-from tests.flight.sitl.helpers import make_vehicle, step_for
+from tests.flight.sitl.helpers import RawPeer, make_vehicle, step_for
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +113,36 @@ def test_ground_refusals():
         assert v.logic.disarm(v.state)[0] is Result.ACCEPTED
     finally:
         v.stop()
+
+
+def test_armed_and_left_on_the_ground_disarms_and_says_why():
+    v = make_vehicle()  # free-running clock: the wall-time floor is 2 s × 1, under PX4's 10 s
+    peer = RawPeer(v.endpoint.local_port)
+    try:
+        peer.send(peer.mav.heartbeat_encode(6, 8, 0, 0, 0))
+        deadline = time.monotonic() + 2.0
+        while peer.sock.getsockname() not in v.endpoint.peers and time.monotonic() < deadline:
+            v.poll()
+        assert v.logic.arm(v.state)[0] is Result.ACCEPTED
+        for _ in range(33):  # 9.9 s, reading the telemetry as it comes (a full socket drops the rest)
+            step_for(v, 0.3)
+            peer.collect(0.005)
+        assert v.logic.armed
+        peer.inbox.clear()
+        step_for(v, 0.2)
+        assert not v.logic.armed  # COM_DISARM_PRFLT = 10 s after arming, no take-off
+        text, _ = peer.wait_for_text(lambda t: "COM_DISARM_PRFLT" in t)
+        assert text == "Disarmed by auto-disarm: no take-off within 10 s of arming (COM_DISARM_PRFLT)"
+        beats = [m for m in peer.collect(0.2) + list(peer.inbox) if m.get_type() == "HEARTBEAT"]
+        assert beats and not beats[-1].base_mode & 128  # a disarmed heartbeat went out at once
+    finally:
+        peer.close()
+        v.stop()
+    fast = make_vehicle(speed=20.0)
+    try:
+        assert fast.logic.preflight_disarm_floor_s == pytest.approx(40.0)  # 2 wall s at ×20
+    finally:
+        fast.stop()
 
 
 def test_shaper_respects_speed_and_acceleration():

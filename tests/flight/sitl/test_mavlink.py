@@ -10,6 +10,7 @@ import time
 import pytest
 
 from flight.sitl.params import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, pack_int32, unpack_int32
+from flight.sitl.telemetry import DEFAULT_RATES_HZ
 from tests.flight.sitl.helpers import RawPeer, make_vehicle
 
 ACCEPTED, DENIED, UNSUPPORTED = 0, 2, 3
@@ -169,3 +170,98 @@ def test_param_read_list_and_unknown(sitl):
     peer.send(peer.mav.param_request_read_encode(1, 1, b"NO_SUCH_PARAM", -1))
     peer.send(peer.mav.param_request_read_encode(1, 1, b"", 999))
     assert [m for m in peer.collect(0.3) if m.get_type() == "PARAM_VALUE"] == []
+
+
+def count_from_vehicle(peer, kind, wall_s):
+    return sum(1 for m in peer.collect(wall_s) if m.get_type() == kind and m.get_srcSystem() == 1)
+
+
+@pytest.mark.parametrize("msg_id,kind,restart_us,at_least", [
+    (0, "HEARTBEAT", 0, 2),            # (HEARTBEAT, 0): the default 1 Hz sim, ≈ 4 per 0.4 wall s at ×10
+    (0, "HEARTBEAT", 200_000, 8),      # a positive interval: 5 Hz sim, ≈ 20
+    (30, "ATTITUDE", 100_000, 15),     # another stream: 10 Hz sim, ≈ 40
+])
+def test_a_stopped_stream_comes_back(sitl, msg_id, kind, restart_us, at_least):
+    v, peer = sitl
+    try:
+        assert command(peer, 511, msg_id, -1).result == ACCEPTED
+        peer.collect(0.05)  # what was already on its way
+        assert count_from_vehicle(peer, kind, 0.3) == 0
+        assert command(peer, 511, msg_id, restart_us).result == ACCEPTED
+        assert count_from_vehicle(peer, kind, 0.4) >= at_least
+    finally:
+        command(peer, 511, msg_id, 0)
+
+
+def test_every_stream_stopped_then_the_heartbeat_restarted(sitl):
+    v, peer = sitl
+    streams = sorted(DEFAULT_RATES_HZ)
+    try:
+        for msg_id in streams:
+            assert command(peer, 511, msg_id, -1).result == ACCEPTED
+        peer.collect(0.05)
+        assert [m for m in peer.collect(0.3) if m.get_srcSystem() == 1] == []  # silent
+        assert command(peer, 511, 0, 0).result == ACCEPTED
+        assert count_from_vehicle(peer, "HEARTBEAT", 0.4) >= 2
+    finally:
+        for msg_id in streams:
+            command(peer, 511, msg_id, 0)
+
+
+MISSION_ACCEPTED, MISSION_ERROR, MISSION_UNSUPPORTED, MISSION_INVALID = 0, 1, 3, 5
+
+
+def mission_ack(peer, msg):
+    peer.inbox.clear()
+    peer.send(msg)
+    return peer.wait_for("MISSION_ACK")
+
+
+@pytest.mark.parametrize("mission_type", [0, 1, 2])  # mission, fence, rally
+def test_mission_lists_are_answered_empty(sitl, mission_type):
+    v, peer = sitl
+    peer.send(peer.mav.mission_request_list_encode(1, 1, mission_type))
+    count = peer.wait_for("MISSION_COUNT", lambda m: m.mission_type == mission_type)
+    assert count.count == 0
+    assert (count.target_system, count.target_component) == (250, 190)  # the requester
+
+
+def test_mission_upload_is_refused_with_a_reason(sitl):
+    v, peer = sitl
+    ack = mission_ack(peer, peer.mav.mission_count_encode(1, 1, 3, 1))  # 3 fence items
+    assert (ack.type, ack.mission_type) == (MISSION_UNSUPPORTED, 1)
+    assert (ack.target_system, ack.target_component) == (250, 190)
+    text, _ = peer.wait_for_text(lambda t: "upload" in t)
+    assert text == "fence upload of 3 items refused: this vehicle flies commands, it stores no plans"
+    item = peer.mav.mission_item_int_encode(1, 1, 0, 6, 16, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 30.0, 1)
+    assert mission_ack(peer, item).type == MISSION_ERROR  # items without an upload under way
+    assert "no fence upload in progress" in peer.wait_for_text(lambda t: "MISSION_ITEM_INT" in t)[0]
+    peer.send(peer.mav.mission_request_list_encode(1, 1, 1))
+    assert peer.wait_for("MISSION_COUNT", lambda m: m.mission_type == 1).count == 0  # still empty
+
+
+def test_empty_upload_clear_and_unknown_type(sitl):
+    v, peer = sitl
+    assert mission_ack(peer, peer.mav.mission_count_encode(1, 1, 0, 0)).type == MISSION_ACCEPTED
+    for mission_type in (0, 1, 2, 255):
+        ack = mission_ack(peer, peer.mav.mission_clear_all_encode(1, 1, mission_type))
+        assert (ack.type, ack.mission_type) == (MISSION_ACCEPTED, mission_type)
+    ack = mission_ack(peer, peer.mav.mission_request_list_encode(1, 1, 7))
+    assert (ack.type, ack.mission_type) == (MISSION_INVALID, 7)
+    assert "mission type 7 is unknown" in peer.wait_for_text(lambda t: "type 7" in t)[0]
+    assert mission_ack(peer, peer.mav.mission_request_int_encode(1, 1, 0, 0)).type == MISSION_ERROR
+    peer.inbox.clear()
+    peer.send(peer.mav.mission_request_list_encode(9, 1, 0))  # another system's
+    assert [m for m in peer.collect(0.3) if m.get_type() == "MISSION_COUNT"] == []
+
+
+def test_long_statustext_arrives_in_chunks(sitl):
+    v, peer = sitl
+    assert command(peer, 176, 1.0, 4.0, 4.0).result == DENIED  # AUTO.MISSION: a long reason
+    text, parts = peer.wait_for_text(lambda t: t.startswith("DO_SET_MODE"))
+    assert text == "DO_SET_MODE: AUTO sub-mode 4 is not supported (hold 3, take-off 2, return 5, land 6)"
+    assert [m.chunk_seq for m in parts] == [0, 1] and parts[0].id == parts[1].id != 0
+    assert len(parts[0].text) == 50
+    assert command(peer, 31010).result == UNSUPPORTED  # a short reason: one message, id 0
+    text, parts = peer.wait_for_text(lambda t: "31010" in t)
+    assert text == "command 31010 is not supported" and [(m.id, m.chunk_seq) for m in parts] == [(0, 0)]
