@@ -127,9 +127,12 @@ class EnvConfig:
     episodes are the same either way."""
     disk: DiskConfig = field(default_factory=DiskConfig)
     """θ, d, orbits, Δα (flight.geometry)."""
-    trainee_config: TraineeConfig = field(default_factory=TraineeConfig)
+    trainee_config: TraineeConfig = field(default_factory=lambda: TraineeConfig(blas_threads=1))
     """The trainee the agent teaches (perception.trainee): which layers learn online, the learning
-    rate, the replay, threads. Ignored when the env is given a ``Trainee`` instance."""
+    rate, the replay, threads. Ignored when the env is given a ``Trainee`` instance. One BLAS
+    thread by default: the scene prefetch worker, or another env, has the other core, and
+    OpenBLAS's two threads on a busy core made a training round 5× slower than one thread
+    (32.6 against 6.9 ms, measured on this 2-core machine under load)."""
 
     def __post_init__(self) -> None:
         if self.platform not in PLATFORMS:
@@ -439,6 +442,11 @@ class CuriosityEnv(gym.Env):
         position = position_vector(disk.alpha_deg(self.j), disk.radius_m(self.k), disk.r_max_m)
         self.profile_s["state"] += time.perf_counter() - t0
         return {"view": self._state.copy(), "position": position}
+
+    @property
+    def prefetcher(self) -> ScenePrefetcher | None:
+        """The scene prefetch worker's handle (None with ``prefetch=False``)."""
+        return self._prefetch
 
     def close(self) -> None:
         if self._prefetch is not None:

@@ -10,15 +10,17 @@ renders it (and writes it to the cache), prepares the trainee's inputs, and send
 results are the same arrays the environment would compute itself (the same code on the same
 frames, one thread); the environment checks one view of each against its own trainee.
 
-A daemonic process may not start children: inside a vector env's worker, prefetching needs
-``gym.make_vec(..., vector_kwargs={"daemon": False})``; otherwise the environment prepares its
-scenes itself (:attr:`ScenePrefetcher.available` is False).
+If the worker fails on a scene, dies or hangs, the environment prepares that scene itself and
+says why in :attr:`ScenePrefetcher.errors`; a lost worker is not restarted.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
+import pickle
 import queue
+import subprocess
+import sys
+import threading
 import traceback
 from pathlib import Path
 
@@ -26,63 +28,110 @@ import numpy as np
 
 from perception.trainee import TraineeConfig
 
+READY = ("ready",)
+"""The worker's first message: imports done, renderer and trainee built."""
 MAX_AHEAD = 3
 """Scenes asked for or prepared but not yet taken, at most (each holds ≈ 20 MB)."""
 
 
-def _worker(requests, results, size: int, cache_dir, n_obs, trainee_cfg: TraineeConfig) -> None:
-    """The worker's loop: one request (a scene seed) in, ``(seed, arrays, error)`` out."""
-    os.environ.setdefault("LP_NUM_THREADS", "1")          # Mesa's llvmpipe: one core, the env has the other
+def _send(stream, obj) -> None:
+    pickle.dump(obj, stream, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.flush()
+
+
+def worker_main(stdin=None, stdout=None) -> None:
+    """The worker's loop (``python -m policy.prefetch``): its settings, then one scene seed at a
+    time in on stdin, ``(seed, arrays, error)`` out on stdout; ends on ``None`` or end of input
+    (the env, or the process that owns it, is gone)."""
+    if stdout is None:               # the pipe is ours alone: anything else printed goes to stderr
+        stdout = os.fdopen(os.dup(1), "wb")
+        os.dup2(2, 1)
+    stdin = stdin or sys.stdin.buffer
+    size, cache_dir, n_obs, trainee_cfg = pickle.load(stdin)
     from perception.trainee import Trainee
     from policy.scenes import SceneSupply
 
     supply = SceneSupply(size, memory_scenes=1, cache_dir=cache_dir, n_obs=n_obs)
     trainee = Trainee(trainee_cfg)
+    _send(stdout, READY)
     while True:
-        seed = requests.get()
+        try:
+            seed = pickle.load(stdin)
+        except EOFError:
+            return
         if seed is None:
             return
         try:
             views = supply.get(seed)
             cache = trainee.prepare_views(views.rgb)
             inputs = cache.frozen if cache.frozen is not None else cache.features.numpy()
-            results.put((seed, {"rgb": views.rgb, "box": views.box, "visible": views.visible,
-                                "visible_frac": views.visible_frac, "inputs": inputs}, None))
+            _send(stdout, (seed, {"rgb": views.rgb, "box": views.box, "visible": views.visible,
+                                  "visible_frac": views.visible_frac, "inputs": inputs}, None))
         except Exception:                                   # reported to the env, which prepares it itself
-            results.put((seed, None, traceback.format_exc()))
+            _send(stdout, (seed, None, traceback.format_exc()))
 
 
 class ScenePrefetcher:
-    """One worker process preparing scenes by seed, in the order asked, one or more ahead."""
+    """One worker process preparing scenes by seed, in the order asked, up to ``MAX_AHEAD`` ahead.
+
+    The worker is a plain child process (``python -m policy.prefetch``, pickles over its pipes),
+    not a multiprocessing one: it starts from any script, with or without a ``__main__`` guard,
+    and from inside a vector env's daemonic workers."""
 
     def __init__(self, size: int, cache_dir: Path | None, n_obs: int | None, trainee_cfg: TraineeConfig,
                  *, timeout_s: float = 120.0):
-        self._args = (int(size), cache_dir, n_obs, trainee_cfg)
+        self._args = (int(size), None if cache_dir is None else str(cache_dir), n_obs, trainee_cfg)
         self.timeout_s = float(timeout_s)
-        self._proc = None
+        self._proc: subprocess.Popen | None = None
         self._pending: list[int] = []
         self._ready: dict[int, dict] = {}
         self.errors: list[str] = []
         self.stats = {"requested": 0, "taken": 0, "waited_s": 0.0}
 
-    @property
-    def available(self) -> bool:
-        """False inside a daemonic process (it may not start the worker)."""
-        return not mp.current_process().daemon
+    def _start(self) -> None:
+        env = {**os.environ, "LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+        self._proc = subprocess.Popen([sys.executable, "-m", "policy.prefetch"], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE, env=env)
+        self._results: queue.Queue = queue.Queue()
+        self._ready_event = threading.Event()
+        self._reader = threading.Thread(target=self._read, args=(self._proc.stdout, self._results, self._ready_event),
+                                        name="curiosity-prefetch-reader", daemon=True)
+        self._reader.start()
+        _send(self._proc.stdin, self._args)
+
+    @staticmethod
+    def _read(stream, results: queue.Queue, ready: threading.Event) -> None:
+        while True:
+            try:
+                got = pickle.load(stream)
+            except (EOFError, OSError, pickle.UnpicklingError):
+                results.put(None)                          # the worker is gone
+                ready.set()
+                return
+            if got == READY:
+                ready.set()
+            else:
+                results.put(got)
+
+    def wait_ready(self, timeout_s: float | None = None) -> bool:
+        """Block until the worker has started (True), if one was started; False on a time-out."""
+        if self._proc is None:
+            return False
+        return self._ready_event.wait(self.timeout_s if timeout_s is None else timeout_s)
 
     def request(self, seed: int) -> None:
         """Start preparing ``seed`` (no-op if it is already asked for or ready)."""
         seed = int(seed)
-        if not self.available or seed in self._pending or seed in self._ready \
-                or len(self._pending) + len(self._ready) >= MAX_AHEAD:
+        if seed in self._pending or seed in self._ready or len(self._pending) + len(self._ready) >= MAX_AHEAD:
             return
-        if self._proc is None:
-            ctx = mp.get_context("spawn")
-            self._requests, self._results = ctx.Queue(), ctx.Queue()
-            self._proc = ctx.Process(target=_worker, args=(self._requests, self._results, *self._args),
-                                     daemon=True, name="curiosity-scene-prefetch")
-            self._proc.start()
-        self._requests.put(seed)
+        try:
+            if self._proc is None:
+                self._start()
+            _send(self._proc.stdin, seed)
+        except OSError as e:                               # the worker could not start or has died
+            self.errors.append(f"scene {seed}: the prefetch worker is gone ({e})")
+            self.close()
+            return
         self._pending.append(seed)
         self.stats["requested"] += 1
 
@@ -97,11 +146,15 @@ class ScenePrefetcher:
         t0 = time.perf_counter()
         while seed not in self._ready:
             try:
-                got_seed, arrays, error = self._results.get(timeout=self.timeout_s)
+                got = self._results.get(timeout=self.timeout_s)
             except queue.Empty:
-                self.errors.append(f"scene {seed}: no answer from the prefetch worker in {self.timeout_s} s")
+                got = None
+            if got is None:
+                self.errors.append(f"scene {seed}: no answer from the prefetch worker in {self.timeout_s} s "
+                                   f"(it stopped or hangs); preparing scenes in this process")
                 self.close()
                 return None
+            got_seed, arrays, error = got
             self._pending.remove(got_seed)
             if error is not None:
                 self.errors.append(f"scene {got_seed}: {error}")
@@ -122,12 +175,13 @@ class ScenePrefetcher:
     def close(self) -> None:
         if self._proc is not None:
             try:
-                self._requests.put(None)
-                self._proc.join(timeout=5)
-            except (OSError, ValueError):
-                pass
-            if self._proc.is_alive():
-                self._proc.terminate()
+                _send(self._proc.stdin, None)
+                self._proc.stdin.close()
+                self._proc.wait(timeout=5)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                self._proc.kill()
+                self._proc.wait()
+            self._proc.stdout.close()
             self._proc = None
         self._pending.clear()
         self._ready.clear()
@@ -144,3 +198,7 @@ def check_same_inputs(mine: np.ndarray, theirs: np.ndarray, seed: int) -> None:
     if mine.shape != theirs.shape or not np.array_equal(mine, theirs):
         raise RuntimeError(f"scene {seed}: the prefetch worker's trainee inputs differ from this process's "
                            f"(different weights or settings?); build the env with prefetch=False")
+
+
+if __name__ == "__main__":
+    worker_main()

@@ -10,10 +10,8 @@ STATUSTEXT whole (MAVLink 2 chunks reassembled).
 MAVProxy asks for parameters by MAVFTP first (ArduPilot's ``@PARAM/param.pck``) and falls back to
 PARAM_REQUEST_LIST after about 3 s without an answer; ``set param_ftp false`` skips the wait (this
 vehicle has no MAVFTP). MAVProxy 1.8.74's command line imports ``future.builtins`` without
-declaring the package ``future``; where it is missing, a stand-in that re-exports Python's
-builtins (all ``future.builtins`` is on Python 3) goes on the child's PYTHONPATH.
+declaring the package ``future``: the test extras pin it beside MAVProxy.
 """
-import importlib.util
 import os
 import queue
 import re
@@ -32,12 +30,6 @@ class MavProxy:
 
     def __init__(self, gcs_port: int, home) -> None:
         env = dict(os.environ, HOME=str(home))  # no ~/.mavinit.scr or ~/.mavproxy of the user's
-        if importlib.util.find_spec("future") is None:
-            shim = home / "shim" / "future"
-            shim.mkdir(parents=True)
-            (shim / "__init__.py").write_text("")
-            (shim / "builtins.py").write_text("from builtins import *  # noqa: F401,F403\n")
-            env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(shim.parent), env.get("PYTHONPATH")]))
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{gcs_port}", "--no-state",
              "--cmd=set param_ftp false"],
