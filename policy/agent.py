@@ -7,7 +7,8 @@ convolutions (32@8×8/4, 64@4×4/2, 64@3×3/1, ReLU) and a 512-unit layer; the p
 ``Q = V + A − mean(A)`` over the six actions. Views enter as uint8 and are scaled to [0, 1] inside.
 Inputs are sequences ``[B, T, ...]``; the LSTM state ``(h, c)``, each ``[1, B, H]``, goes in and
 comes out so that an episode can be stepped one action at a time or replayed as a sequence
-(R2D2-style training, with the target network of double Q, comes with ``curiosity train``).
+(R2D2-style training with the target network of double Q is not built yet: issue "The curiosity
+agent, trained").
 
 **Checkpoint** (:func:`save_agent`, :func:`load_agent`): a ``torch.save`` dictionary
 ``{"format": "curiosity-agent", "version": 1, "config": AgentConfig fields, "state_dict": ...,
@@ -140,7 +141,7 @@ def load_agent(path: str | Path) -> tuple[CuriosityNet, dict]:
     """The network stored in an agent checkpoint (in eval mode) and the checkpoint's ``meta``."""
     path = Path(path)
     payload = read_checked(path, FORMAT, VERSION, AgentCheckpointError, "curiosity agent checkpoint",
-                           "an agent checkpoint is what 'curiosity train' writes")
+                           "an agent checkpoint is what policy.agent.save_agent writes")
     try:
         cfg = AgentConfig.from_dict(payload.get("config") or {})
     except (TypeError, ValueError) as exc:

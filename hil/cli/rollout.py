@@ -23,8 +23,8 @@ def add_parser(sub) -> None:
         "elapsed time) of a policy on evaluation seeds, write per-episode traces and a summary "
         "with the paper's ITB_t and ITB_u for the whole episode and the first minute.")
     p.add_argument("--policy", default="heuristic",
-                   help="random | heuristic | PATH of an agent checkpoint (what 'curiosity train' writes; "
-                        "greedy on its Q-values). Default: heuristic")
+                   help="random | heuristic | PATH of an agent checkpoint file (policy.agent.save_agent's "
+                        "format; played greedily on its Q-values; no trained agent ships yet). Default: heuristic")
     p.add_argument("--platform", choices=["A", "B"], default="A",
                    help="A: 2.5 m/s, t_train 0.305 s; B: 10 m/s, 2.5 s (default: A)")
     p.add_argument("--wn", type=float, default=0.0, help="w_n, the weight of the annoyance penalty (default 0)")

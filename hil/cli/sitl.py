@@ -12,11 +12,12 @@ from hil.cli import UsageError
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sitl",
-        help="run the SITL vehicle that MAVSDK (curiosity fly) flies over MAVLink/UDP",
+        help="run the SITL vehicle, a PX4-like autopilot that MAVSDK clients fly over MAVLink/UDP",
         description="Run the software-in-the-loop vehicle: JSBSim's F450 quadcopter under a PX4-like "
         "autopilot speaking MAVLink 2 over UDP. Like PX4's SITL it sends to the companion port "
         "(127.0.0.1:14540) where MAVSDK listens with udpin://0.0.0.0:14540. Prints a status line "
-        "every few seconds; Ctrl-C stops it. (The simulated camera joins in a later release.)",
+        "every few seconds; Ctrl-C stops it. Today a MAVSDK client (flight.vehicle.Vehicle) or a ground "
+        "station (MAVProxy, QGroundControl) flies it; the flight daemon and the simulated camera are not built yet.",
     )
     p.add_argument("--speed", type=float, default=1.0, metavar="K",
                    help="speed factor: K sim seconds per wall second (default 1 = real time; PX4's tests use 20)")
