@@ -3,7 +3,8 @@
 A *trace* is what one evaluation episode leaves: the AP before any step (``p0``) and, per
 action-step, the elapsed time at its end, the AP after it and whether it was a request.
 
-* ``P(t)``: the AP after the last step that ended at or before ``t`` (``p0`` before the first).
+* ``P(t)``: the AP after the last step that ended at or before ``t`` (``p0`` before the first);
+  summaries carry ``p_20s``, ``p_60s`` and ``p_final`` (``P`` at the episode's length).
 * ITB_t over the first ``t`` seconds (eq. 3): ``(P(t) − P_0) / t``.
 * ITB_u over the first ``t`` seconds (eq. 2 with i = 1, f = the clicks in the window):
   ``(P(t) − P_0) / Σu``; every request counts as a user interaction, also one answered "nothing
@@ -64,6 +65,8 @@ class Trace:
             "clicks": self.clicks_until(seconds),
             "steps": len(self.ap),
             "p0": self.p0,
+            "p_20s": self.ap_at(20.0),
+            "p_60s": self.ap_at(60.0),
             "p_final": self.ap_at(seconds),
         }
 
@@ -88,7 +91,7 @@ def p_telapsed(traces: list[Trace], seconds: float = 300.0) -> np.ndarray:
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
-SUMMARY_KEYS = ("itb_t_5min", "itb_u_5min", "itb_t_1min", "itb_u_1min", "clicks", "p0", "p_final")
+SUMMARY_KEYS = ("itb_t_5min", "itb_u_5min", "itb_t_1min", "itb_u_1min", "clicks", "p0", "p_20s", "p_60s", "p_final")
 
 
 def aggregate(summaries: list[dict]) -> dict:

@@ -11,7 +11,8 @@ import numpy as np
 
 from policy.rollout import plot_p_telapsed
 
-KEYS = ("itb_t_5min", "itb_u_5min", "itb_t_1min", "itb_u_1min", "clicks", "p0", "p_final")
+KEYS = ("itb_t_5min", "itb_u_5min", "itb_t_1min", "itb_u_1min", "clicks", "p0", "p0_median", "p_20s_median",
+        "p_60s", "p_final")
 
 
 def main(dirs: list[str]) -> None:

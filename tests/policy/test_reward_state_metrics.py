@@ -92,7 +92,7 @@ def test_itb_by_hand():
     assert s["itb_u_1min"] == pytest.approx((0.4 - 0.1) / 1)
     assert s["itb_t_5min"] == pytest.approx((0.7 - 0.1) / 300)
     assert s["itb_u_5min"] == pytest.approx((0.7 - 0.1) / 2)
-    assert s["clicks"] == 2 and s["p_final"] == 0.7
+    assert s["clicks"] == 2 and s["p_final"] == 0.7 and s["p_20s"] == 0.2 and s["p_60s"] == 0.4
     no_click = Trace(scene_seed=1, p0=0.2)
     no_click.add(5.0, 0.3, 0, False)
     assert math.isnan(no_click.itb_u(60.0))
