@@ -5,7 +5,7 @@ Two caches, both keyed by ``(seed, size)``:
 
 * in memory, the last ``memory_scenes`` scenes (an 84-px scene is 3.8 MB of pixels);
 * on disk (``cache_dir``, default ``~/.cache/curiosity/scenes``; ``None`` turns it off), one
-  compressed ``.npz`` per scene, written atomically. Loading one takes a few milliseconds, against
+  compressed ``.npz`` per scene (zlib level 1), written atomically. Loading one takes a few milliseconds, against
   a few hundred for rendering it. Each entry carries the world's version
   (:func:`perception.world.version.world_version`, a hash of the generator's and renderer's code
   and parameters): an entry of another version is stale, rendered again and overwritten, never
@@ -20,6 +20,7 @@ the fork.
 from __future__ import annotations
 
 import os
+import zipfile
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,15 @@ from logs.files import atomic_write
 from perception.world import DiskViews, SceneRenderer, generate_scene
 from perception.world import seeds as world_seeds
 from perception.world.version import world_version
+
+
+def write_npz(f, compresslevel: int = 1, **arrays: np.ndarray) -> None:
+    """``np.savez_compressed`` at zlib level ``compresslevel`` (numpy's is fixed at 6): a scene's
+    views in 0.06 s instead of 0.17 s of CPU, 0.72 MB instead of 0.60 MB; ``np.load`` reads it."""
+    with zipfile.ZipFile(f, "w", zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as z:
+        for name, a in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(a), allow_pickle=False)
 
 
 def default_cache_dir() -> Path:
@@ -121,7 +131,7 @@ class SceneSupply:
         if path is None:
             return
         try:
-            atomic_write(path, lambda f: np.savez_compressed(
+            atomic_write(path, lambda f: write_npz(
                 f, version=np.array(world_version()), rgb=views.rgb, box=views.box, visible=views.visible,
                 visible_frac=views.visible_frac))
         except OSError:
