@@ -7,10 +7,15 @@ tuning) with the shipped base model:
 * ``rounds_to_085_median``: rounds of the oracle schedule (see perception/study.py) until AP over
   all views ≥ 0.85, checked every 10 rounds, up to ``--max-rounds`` (inf if never; the share that
   got there is ``rounds_to_085_reached``);
+* the first rounds of the same oracle runs (issue #9), AP checked after every one of the first 10:
+  ``early_dip_median`` (per scene P_0 minus the lowest AP after rounds 1..10, 0 when it never
+  falls below P_0; ``early_dip_max`` the worst scene, ``early_dip_share`` the share of scenes
+  whose dip exceeds 0.02) and ``ap_after_1_median``, ``ap_after_3_median``, ``ap_after_10_median``;
 * ``diversity_gain``: median AP gain after 50 rounds spread over 10 views over the median gain
   after 50 rounds on one view; ``diversity_diff``: median per-scene difference of the two gains;
 * ``confusor_in_view``: share of views in which at least one confusor is visible;
-* ``t_train_ms`` (a round from a frame) and ``t_train_cached_ms``; ``eval30_ms``/``eval180_ms``: AP
+* timings, each the median over the scenes of its per-scene median over ``--repeats`` calls:
+  ``t_train_ms`` (a round from a frame) and ``t_train_cached_ms``; ``eval30_ms``/``eval180_ms``: AP
   over 30/180 views on the cached path (head, decoding and AP; what an environment step pays),
   ``*_full_ms`` the same from frames (backbone included), ``eval180_loop_ms`` the baseline that
   detects view by view from frames and then scores, and ``eval180_loop_ratio`` = loop / full;
@@ -36,6 +41,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=int, default=30, help="timing repeats (default 30)")
     parser.add_argument("--weights", default=None, help="base weights file (default: the shipped one)")
     parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's, 1e-2 for cells, 3e-3 for all)")
+    parser.add_argument("--warmup-rounds", type=int, default=None,
+                        help="rounds of linear lr warm-up after a reset (default: TraineeConfig's, 20)")
+    parser.add_argument("--neg-weight", type=float, default=None,
+                        help="weight of the negative cells in the online loss (default: TraineeConfig's, 0.03)")
+    parser.add_argument("--stride", type=int, choices=(4, 8), default=None,
+                        help="detector output stride (default 4; 8 needs --weights of a stride-8 base model)")
     parser.add_argument("--online-layers", choices=("all", "cells"), default=None,
                         help="head layers trained online: cells (the default: the context block frozen "
                              "and cached per scene) or all (the whole head, through torch)")
@@ -66,7 +77,8 @@ def timings(trainee, scene: study.SceneData, repeats: int) -> dict:
     allv = np.arange(len(scene.box))
     out = {"t_train_ms": t_train, "t_train_cached_ms": t_train_c,
            "eval30_ms": _median_ms(lambda: trainee.average_precision_cached(cache, v30, scene.box[v30]), repeats),
-           "eval30_full_ms": _median_ms(lambda: trainee.average_precision(scene.rgb[v30], scene.box[v30]), repeats),
+           "eval30_full_ms": _median_ms(lambda: trainee.average_precision(scene.rgb[v30], scene.box[v30]),
+                                        max(3, repeats // 5)),
            "eval180_ms": _median_ms(lambda: trainee.average_precision_cached(cache, allv, scene.box), repeats)}
     few = max(3, repeats // 5)
     out["eval180_full_ms"] = _median_ms(lambda: trainee.average_precision(scene.rgb, scene.box), few)
@@ -95,17 +107,29 @@ def run(args: argparse.Namespace) -> dict:
         cfg = dataclasses.replace(cfg, lr=args.lr)
     if args.online_layers is not None:
         cfg = dataclasses.replace(cfg, online_layers=args.online_layers)
+    if args.warmup_rounds is not None:
+        cfg = dataclasses.replace(cfg, warmup_rounds=args.warmup_rounds)
+    if args.neg_weight is not None:
+        cfg = dataclasses.replace(cfg, neg_weight=args.neg_weight)
+    if args.stride is not None:
+        cfg = dataclasses.replace(cfg, detector=dataclasses.replace(cfg.detector, out_stride=args.stride))
     trainee = Trainee(cfg)
     seeds = study.split_seeds(args.split)[:args.scenes]
-    every = 10
-    p0, r085, gain10, gain1, conf = [], [], [], [], []
+    every, first = 10, np.arange(1, 11)
+    checks = np.arange(args.max_rounds // every + 1) * every
+    p0, r085, gain10, gain1, conf, dip, after = [], [], [], [], [], [], {1: [], 3: [], 10: []}
     track = {m: np.zeros(3, int) for m in study.MOVES}
-    times = None
+    times: list[dict] = []
     for scene in study.load_scenes(seeds):
         cache = trainee.prepare_views(scene.rgb)
-        curve = study.ap_curve(trainee, cache, scene, study.oracle_schedule(scene, args.max_rounds, 0), every)
+        aps = study.ap_at(trainee, cache, scene, study.oracle_schedule(scene, args.max_rounds, 0),
+                          np.concatenate([first, checks]))
+        early, curve = aps[:len(first)], aps[len(first):]
         p0.append(curve[0])
         r085.append(study.rounds_to(curve, every, 0.85))
+        dip.append(study.early_dip(early, curve[0]))
+        for r in after:
+            after[r].append(early[r - 1])
         spread = study.ap_curve(trainee, cache, scene, study.spread_schedule(scene, 10, 50, 0), 50)
         one = study.ap_curve(trainee, cache, scene, study.one_view_schedule(scene, 50), 50)
         gain10.append(spread[-1] - spread[0])
@@ -113,14 +137,18 @@ def run(args: argparse.Namespace) -> dict:
         conf.append(study.confusor_share(scene))
         for move, counts in study.tracking_trials(scene).items():
             track[move] += counts
-        if times is None:
-            times = timings(trainee, scene, args.repeats)
+        times.append(timings(trainee, scene, args.repeats))
     gain10, gain1 = np.asarray(gain10), np.asarray(gain1)
     figures = {
         "scenes": len(p0), "split": args.split, "online_layers": cfg.online_layers, "lr": cfg.online_lr,
+        "warmup_rounds": cfg.warmup_rounds, "neg_weight": cfg.neg_weight, "out_stride": cfg.detector.out_stride,
         "p0_median": float(np.median(p0)),
         "rounds_to_085_median": float(np.median(r085)),
         "rounds_to_085_reached": float(np.mean(np.isfinite(r085))),
+        "early_dip_median": float(np.median(dip)),
+        "early_dip_max": float(np.max(dip)),
+        "early_dip_share": float(np.mean(np.asarray(dip) > 0.02)),
+        **{f"ap_after_{r}_median": float(np.median(v)) for r, v in after.items()},
         "gain_10views_median": float(np.median(gain10)),
         "gain_1view_median": float(np.median(gain1)),
         "diversity_gain": float(np.median(gain10) / np.median(gain1)) if np.median(gain1) > 0 else float("inf"),
@@ -128,7 +156,8 @@ def run(args: argparse.Namespace) -> dict:
         "ap_after_50_1view_min": float(np.min(np.asarray(p0) + gain1)),
         "confusor_in_view": float(np.mean(conf)),
     }
-    figures.update(times)
+    figures.update({key: float((np.max if key.endswith("_diff") else np.median)([t[key] for t in times]))
+                    for key in times[0]})
     for move, (ok, lost, wrong) in track.items():
         n = max(ok + lost + wrong, 1)
         figures[f"track_{move}"] = ok / n

@@ -18,8 +18,12 @@ elementwise loss gradient and Adam, compiled loops (:mod:`perception.kernels`):
   the L1 term's is ``sign(o − t)`` (0 at 0, as torch's);
   then the usual backpropagation through the two layers (ReLU passes where its input is > 0);
 * **Adam** as ``torch.optim.Adam`` with its defaults (β 0.9, 0.999, ε 1e-8, no weight decay):
-  ``p ← p − lr/(1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε)`` (torch's fused Adam fed these gradients
-  was slower: its per-step overhead exceeds these 2,600 parameters' arithmetic).
+  ``p ← p − lrₜ/(1 − β₁ᵗ) · m / (√v / √(1 − β₂ᵗ) + ε)`` (torch's fused Adam fed these gradients
+  was slower: its per-step overhead exceeds these 2,600 parameters' arithmetic), with the step
+  size ``lrₜ`` warmed up linearly over the first ``warmup_steps`` steps (:func:`warmup_lr`;
+  torch's ``LambdaLR`` with the same factor is the reference);
+* **negative weight** ``neg_weight`` multiplies every negative cell's focal term (the trainee's
+  online loss down-weights the negatives; ``detection_loss(..., neg_weight=)`` is the same in torch).
 
 ``tests/perception/test_cellhead.py`` checks the loss, the gradient and twenty Adam steps against
 torch's autograd and optimiser (to float rounding: the two sum in different orders).
@@ -39,6 +43,12 @@ from perception import kernels
 
 BETA1, BETA2, EPS = 0.9, 0.999, 1e-8
 """torch.optim.Adam's defaults (Kingma & Ba, 2015), which the trainee uses."""
+
+
+def warmup_lr(lr: float, warmup_steps: int, step: int) -> float:
+    """The step size of optimiser step ``step`` (1, 2, ...): ``lr · min(1, step / warmup_steps)``,
+    a linear warm-up (``warmup_steps`` 0: ``lr`` from the first step)."""
+    return lr if warmup_steps <= 0 or step >= warmup_steps else lr * step / warmup_steps
 
 
 @dataclass(frozen=True)
@@ -97,14 +107,17 @@ class CellHead:
     """``hidden`` and ``out`` of a :class:`perception.detector.Head`, trained by hand-written Adam.
 
     Inputs are cells with a column of ones appended (:func:`with_ones`): the hidden layer is one
-    matrix ``[H, C + 1]``, its bias the last column. ``lr`` is Adam's step size; ``reg_weight``
-    the weight of the regression loss (as in ``detection_loss``). The module's parameters always
+    matrix ``[H, C + 1]``, its bias the last column. ``lr`` is Adam's step size, reached after
+    ``warmup_steps`` linear warm-up steps (:func:`warmup_lr`); ``reg_weight`` the weight of the
+    regression loss and ``neg_weight`` that of the negative cells' focal terms (as in
+    ``detection_loss``). The module's parameters always
     hold the current weights (``out`` is updated in place, ``hidden`` copied back after each
     step). :meth:`reset` reloads the weights from the module (reset them there first) and
     zeroes the optimiser state.
     """
 
-    def __init__(self, hidden: nn.Linear, out: nn.Linear, lr: float, reg_weight: float = 1.0):
+    def __init__(self, hidden: nn.Linear, out: nn.Linear, lr: float, reg_weight: float = 1.0,
+                 neg_weight: float = 1.0, warmup_steps: int = 0):
         self._hidden_w, self._hidden_b, w2, b2 = (p.detach().numpy() for p in
                                                   (hidden.weight, hidden.bias, out.weight, out.bias))
         if any(p.dtype != np.float32 for p in (self._hidden_w, self._hidden_b, w2, b2)):
@@ -113,14 +126,16 @@ class CellHead:
         self.params = [self.w1, w2, b2]
         """What Adam updates: the hidden matrix with its bias column, ``out``'s weight and bias
         (numpy views of the module's tensors)."""
-        self.lr, self.reg_weight = float(lr), float(reg_weight)
-        self._ones_cache = np.ones(0, np.float32)
+        self.lr, self.reg_weight, self.warmup_steps = float(lr), float(reg_weight), int(warmup_steps)
+        self.neg_weight = np.float32(neg_weight)
+        self._neg_cache = np.ones(0, np.float32)
         self.reset()
 
-    def _ones(self, n: int) -> np.ndarray:
-        if len(self._ones_cache) != n:
-            self._ones_cache = np.ones(n, np.float32)
-        return self._ones_cache
+    def _negs(self, n: int) -> np.ndarray:
+        """``n`` cells' negative weights when the targets carry none: ``neg_weight`` each."""
+        if len(self._neg_cache) != n:
+            self._neg_cache = np.full(n, self.neg_weight, np.float32)
+        return self._neg_cache
 
     def reset(self) -> None:
         """Take the module's current weights and forget the optimiser state (moments, step count)."""
@@ -153,7 +168,7 @@ class CellHead:
         h = self.hidden(x)
         out = h @ w2.T
         out += b2
-        neg_weight = self._ones(len(out)) if t.neg_weight is None else t.neg_weight
+        neg_weight = self._negs(len(out)) if t.neg_weight is None else t.neg_weight * self.neg_weight
         loss, d_logit = kernels.focal_loss_grad(np.ascontiguousarray(out[:, 0]), t.heat, neg_weight,
                                                 float(max(t.n_obj, 1)))
         d_out = np.zeros_like(out)
@@ -171,7 +186,7 @@ class CellHead:
         """One Adam step on the loss over cells ``x`` ``[N, C + 1]``; returns the loss before the step."""
         loss, grads = self.loss_and_grads(x, t)
         self.steps += 1
-        step_size = self.lr / (1.0 - BETA1 ** self.steps)
+        step_size = warmup_lr(self.lr, self.warmup_steps, self.steps) / (1.0 - BETA1 ** self.steps)
         c2_sqrt = float(np.sqrt(1.0 - BETA2 ** self.steps))
         for p, g, m, v in zip(self.params, grads, self._m, self._v):
             kernels.adam_update(p.reshape(-1), np.ascontiguousarray(g).reshape(-1), m.reshape(-1), v.reshape(-1),

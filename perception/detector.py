@@ -284,10 +284,12 @@ def make_targets_numpy(boxes_per_image: list[np.ndarray], cfg: DetectorConfig,
             cat(reg, np.float32, (0, 4)), n_obj, weight)
 
 
-def detection_loss(out: torch.Tensor, targets: tuple[torch.Tensor, ...], reg_weight: float = 1.0) -> torch.Tensor:
+def detection_loss(out: torch.Tensor, targets: tuple[torch.Tensor, ...], reg_weight: float = 1.0,
+                   neg_weight: float = 1.0) -> torch.Tensor:
     """CenterNet's penalty-reduced focal loss on objectness, summed and divided by the number of
     objects, plus the L1 loss on offset/log-size summed over the four terms and averaged over the
-    regression cells. ``out`` is the head's ``[B, L, 5]``."""
+    regression cells. ``out`` is the head's ``[B, L, 5]``; ``neg_weight`` multiplies the negative
+    cells' focal terms (1 in pre-training; the trainee's online loss, ``TraineeConfig.neg_weight``)."""
     heat_t, batch_idx, cell_idx, reg_t, n_obj, ignore_w = targets
     logit = out[:, :, 0]
     p = torch.sigmoid(logit)
@@ -296,6 +298,8 @@ def detection_loss(out: torch.Tensor, targets: tuple[torch.Tensor, ...], reg_wei
     weight_neg = (1 - pos) * (1 - heat_t) ** 4 * p ** 2
     if ignore_w is not None:
         weight_neg = weight_neg * ignore_w
+    if neg_weight != 1.0:
+        weight_neg = weight_neg * neg_weight
     loss = -(weight_pos * F.logsigmoid(logit) + weight_neg * F.logsigmoid(-logit)).sum()
     loss = loss / max(n_obj, 1)
     if len(cell_idx):

@@ -90,17 +90,34 @@ def one_view_schedule(scene: SceneData, n_rounds: int) -> np.ndarray:
     return np.full(n_rounds, view)
 
 
+def ap_at(trainee: Trainee, cache, scene: SceneData, schedule: np.ndarray, at_rounds) -> np.ndarray:
+    """AP over all views after each round count in ``at_rounds`` (0 = before training; at most
+    ``len(schedule)``) of ``schedule``, the trainee reset first. Returns one AP per entry, in order."""
+    at = np.asarray(at_rounds, dtype=np.int64).reshape(-1)
+    if at.size and (at.min() < 0 or at.max() > len(schedule)):
+        raise ValueError(f"at_rounds must lie in 0..{len(schedule)}, got {at.min()}..{at.max()}")
+    trainee.reset()
+    everything = np.arange(len(scene.box))
+    wanted = set(at.tolist())
+    aps = {}
+    for r in range(int(at.max()) + 1 if at.size else 0):
+        if r:
+            view = int(schedule[r - 1])
+            trainee.train_round_cached(cache, view, scene.box[view])
+        if r in wanted:
+            aps[r] = trainee.average_precision_cached(cache, everything, scene.box)
+    return np.asarray([aps[int(r)] for r in at])
+
+
 def ap_curve(trainee: Trainee, cache, scene: SceneData, schedule: np.ndarray, eval_every: int) -> np.ndarray:
     """AP over all views before training and after every ``eval_every`` rounds of ``schedule``
     (the trainee is reset first). Returns ``[len(schedule) // eval_every + 1]``."""
-    trainee.reset()
-    everything = np.arange(len(scene.box))
-    aps = [trainee.average_precision_cached(cache, everything, scene.box)]
-    for r, view in enumerate(schedule, start=1):
-        trainee.train_round_cached(cache, int(view), scene.box[view])
-        if r % eval_every == 0:
-            aps.append(trainee.average_precision_cached(cache, everything, scene.box))
-    return np.asarray(aps)
+    return ap_at(trainee, cache, scene, schedule, np.arange(len(schedule) // eval_every + 1) * eval_every)
+
+
+def early_dip(aps_first: np.ndarray, p0: float) -> float:
+    """How far AP fell below P_0 in the first rounds: ``P_0 − min(aps_first)``, 0 if it never fell."""
+    return max(0.0, float(p0 - np.min(aps_first)))
 
 
 def rounds_to(curve: np.ndarray, eval_every: int, target: float) -> float:

@@ -10,12 +10,24 @@ run on features computed on the spot, so both give bit-identical results (tested
   invariant to the last bit, so batching frames would make the two paths drift by ~1e-7);
 * the head runs on the same batch of features in both paths.
 
-**A training round** (:meth:`Trainee.train_round`) is one optimiser step (Adam, ``lr``) on a
-minibatch of the current labelled view plus up to ``replay_size`` earlier labelled views of this
+**A training round** (:meth:`Trainee.train_round`) is one optimiser step (Adam, ``lr`` after a
+linear warm-up over the first ``warmup_rounds`` rounds of an episode) on a minibatch of the current labelled view plus up to ``replay_size`` earlier labelled views of this
 episode, drawn uniformly without replacement from the last ``replay_capacity`` (the trainee's own
 seeded generator draws them, so an episode is reproducible). There is no image augmentation: with
 a frozen backbone an augmented image would need its own cached features; the replay supplies the
 variety. A round on a frame without a box is an error, not a no-op.
+
+**The first rounds** (issue #9). With plain Adam at the full ``lr`` the first round *lowered* AP
+over the 180 views from P_0 (median 0.119 on 20 validation scenes) to 0.031, and it took about
+ten rounds to recover. Two causes, both measured (docs/BENCHMARKS.md, "the first rounds"):
+Adam's first step is ``lr · sign(g)`` for every weight whatever its gradient's size (each weight
+moved by exactly ``lr``), a step five times longer than any step along the gradient that leaves
+AP unharmed; and the gradient itself is the negatives' (norm ≈ 50 against the positive's 2.4: the
+base model detects every object, so each obstruction in the view is a confident negative, while
+the already-detected subject adds little), and steps along it alone lower AP: it suppresses the
+generic object features the subject shares. Hence ``warmup_rounds`` (the step size rises
+linearly from ``lr / warmup_rounds``) and ``neg_weight`` (the negative cells' focal terms
+down-weighted in the online loss; pre-training keeps 1).
 
 :meth:`Trainee.reset` restores the head and the optimiser to the base model, clears the replay and
 reseeds the generator: bit-exact, no file read.
@@ -32,6 +44,8 @@ bit-identical in either setting.
 """
 from __future__ import annotations
 
+import functools
+import itertools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -39,7 +53,7 @@ import numpy as np
 import threadpoolctl
 import torch
 
-from perception.cellhead import CellHead, CellTargets, with_ones
+from perception.cellhead import CellHead, CellTargets, warmup_lr, with_ones
 from perception.detector import (Backbone, DetectorConfig, Head, decode_numpy, detection_loss, frames_to_tensor,
                                  make_targets, make_targets_numpy, peak_boxes, peak_cells)
 from perception.metrics import average_precision_dense
@@ -69,6 +83,14 @@ class TraineeConfig:
     lr: float | None = None
     """Online learning rate of the head (Adam); None = ``DEFAULT_LR[online_layers]`` (1e-2 for
     "cells", 3e-3 for "all"; ours, chosen on validation scenes)."""
+    warmup_rounds: int = 20
+    """Rounds of linear learning-rate warm-up after ``reset()``: round ``t`` steps with
+    ``lr · min(1, t / warmup_rounds)``; 0 = none (ours, chosen on validation scenes: without it
+    Adam's first step moves every weight by ``lr`` and AP falls below P_0, module docstring)."""
+    neg_weight: float = 0.03
+    """Weight of the negative cells' focal terms in the online loss (pre-training: 1). Ours,
+    chosen on validation scenes: at 1 the negatives (every other object the base model detects)
+    dominate the first rounds' gradient and pull AP below P_0 (module docstring)."""
     replay_size: int = 3
     """Earlier labelled views added to each round's minibatch (ours; the paper trains on one view)."""
     replay_capacity: int = 64
@@ -82,13 +104,15 @@ class TraineeConfig:
     seed: int = 0
     """Seed of the replay draws after ``reset()`` without a seed."""
     torch_threads: int | None = 1
-    """``torch.set_num_threads`` applied on construction (process-wide; None leaves it). One thread:
-    torch runs the backbone once per scene and the "all" head; small ops gain nothing from more."""
+    """torch's intra-op threads while the trainee computes (set on entry to each of its public
+    compute methods and restored on exit; None leaves them). One thread: torch runs the backbone
+    once per scene and the "all" head; small ops gain nothing from more."""
     blas_threads: int | None = None
     """Threads of numpy's BLAS (OpenBLAS), which runs the "cells" learner's matrix products,
-    applied on construction with threadpoolctl (process-wide; None leaves the library default,
-    one per core). One environment alone gains ≈ 2× on its AP pass from both cores; give each
-    of several environments in one machine 1 (``curiosity bench env`` does for its vector env)."""
+    while the trainee computes (set and restored around each public compute method, as
+    ``torch_threads``; None leaves the library default, one per core). One environment alone gains
+    ≈ 2× on its AP pass from both cores; give each of several environments in one machine 1
+    (``curiosity bench env`` does for its vector env)."""
 
     def __post_init__(self) -> None:
         if self.online_layers not in ONLINE_LAYERS:
@@ -100,6 +124,10 @@ class TraineeConfig:
                              f"{self.replay_size} and {self.replay_capacity}")
         if not (self.reg_weight >= 0 and np.isfinite(self.reg_weight)):
             raise ValueError(f"TraineeConfig.reg_weight must be ≥ 0, got {self.reg_weight}")
+        if not (self.neg_weight > 0 and np.isfinite(self.neg_weight)):
+            raise ValueError(f"TraineeConfig.neg_weight must be > 0, got {self.neg_weight}")
+        if isinstance(self.warmup_rounds, bool) or not isinstance(self.warmup_rounds, int) or self.warmup_rounds < 0:
+            raise ValueError(f"TraineeConfig.warmup_rounds must be an integer ≥ 0, got {self.warmup_rounds!r}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
         for name in ("torch_threads", "blas_threads"):
@@ -121,7 +149,8 @@ class ViewCache:
     """
 
     owner_key: int
-    """Identity of the trainee that made it (a cache from another trainee is refused)."""
+    """The token of the trainee that made it, unique in the process (never reused, unlike
+    ``id()``): a cache from another trainee is refused."""
     features: torch.Tensor | None = None
     """With ``online_layers = "all"``: float32 ``[V, C, G, G]`` (channels-last in memory), the
     frozen backbone's output. None with "cells"."""
@@ -168,18 +197,71 @@ def stack_targets(per_view: list[tuple]) -> tuple:
             torch.cat(cell_idx), torch.cat(reg), sum(n_obj), None)
 
 
+_OWNER_KEYS = itertools.count(1)
+"""Each trainee's :attr:`ViewCache.owner_key`: never reused, even after a trainee is collected."""
+
+
+class ThreadLimits:
+    """torch's and numpy BLAS's thread counts set while inside (re-entrant) and restored on exit.
+
+    threadpoolctl's own ``threadpool_limits`` context rescans the loaded libraries on each entry
+    (≈ 1.9 ms here, longer than a training round), so the BLAS libraries are found once, on
+    construction, and only their ``set_num_threads`` is called per entry, and only when the count
+    differs (≈ 10 µs for an entry and exit that change both)."""
+
+    def __init__(self, torch_threads: int | None, blas_threads: int | None):
+        self.torch_threads = torch_threads
+        self._blas = [] if blas_threads is None else [
+            lib for lib in threadpoolctl.ThreadpoolController().lib_controllers if lib.user_api == "blas"]
+        self.blas_threads = blas_threads
+        self._depth = 0
+        self._saved: tuple = ()
+
+    def __enter__(self) -> "ThreadLimits":
+        self._depth += 1
+        if self._depth == 1:
+            torch_old = torch.get_num_threads() if self.torch_threads is not None else None
+            if torch_old is not None and torch_old != self.torch_threads:
+                torch.set_num_threads(self.torch_threads)
+            blas_old = [lib.get_num_threads() for lib in self._blas]
+            for lib, old in zip(self._blas, blas_old):
+                if old != self.blas_threads:
+                    lib.set_num_threads(self.blas_threads)
+            self._saved = (torch_old, blas_old)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            torch_old, blas_old = self._saved
+            if torch_old is not None and torch_old != self.torch_threads:
+                torch.set_num_threads(torch_old)
+            for lib, old in zip(self._blas, blas_old):
+                if old != self.blas_threads:
+                    lib.set_num_threads(old)
+
+
+def _limited(method):
+    """Run a public compute method of :class:`Trainee` under its :class:`ThreadLimits`."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self._threads:
+            return method(self, *args, **kwargs)
+    return wrapper
+
+
 class Trainee:
-    """The online-trained detector. See the module docstring for what a round does."""
+    """The online-trained detector. See the module docstring for what a round does.
+
+    Its thread limits (``TraineeConfig.torch_threads``, ``blas_threads``) hold only while one of
+    its methods computes; the process's own settings are left as they were."""
 
     def __init__(self, cfg: TraineeConfig | None = None, *, backbone: Backbone | None = None,
                  head: Head | None = None):
         """Load the base model from ``cfg.weights_path`` (default: shipped), or take ``backbone``
         and ``head`` modules as they are (pre-training and tests)."""
         self.cfg = cfg or TraineeConfig()
-        if self.cfg.torch_threads is not None:
-            torch.set_num_threads(self.cfg.torch_threads)
-        if self.cfg.blas_threads is not None:
-            threadpoolctl.threadpool_limits(self.cfg.blas_threads, user_api="blas")
+        self._threads = ThreadLimits(self.cfg.torch_threads, self.cfg.blas_threads)
         dcfg = self.cfg.detector
         self.backbone = Backbone(dcfg)
         self.head = Head(dcfg)
@@ -202,9 +284,10 @@ class Trainee:
         self._cell_head: CellHead | None = None
         if self._cells_only:
             self.head.requires_grad_(False)        # the numpy learner updates hidden/out in place
-            self._cell_head = CellHead(self.head.hidden, self.head.out, self.cfg.online_lr, self.cfg.reg_weight)
+            self._cell_head = CellHead(self.head.hidden, self.head.out, self.cfg.online_lr, self.cfg.reg_weight,
+                                       self.cfg.neg_weight, self.cfg.warmup_rounds)
         self._base_head = [p.detach().clone() for p in self.head.parameters()]
-        self._key = id(self)
+        self._key = next(_OWNER_KEYS)
         self.reset()
 
     # ----------------------------------------------------------------------------- episode state
@@ -235,6 +318,7 @@ class Trainee:
                 return ViewCache(self._key, frozen=with_ones(frozen))
             return ViewCache(self._key, features=torch.cat(feats).contiguous(memory_format=torch.channels_last))
 
+    @_limited
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
         """The online layers' input for ``frames`` uint8 ``[V, N, N, 3]``, once per scene: the
         backbone's features ("all"), or the frozen context block's output ("cells")."""
@@ -329,14 +413,17 @@ class Trainee:
         else:
             self.optimizer.zero_grad(set_to_none=True)
             out = self.head(torch.cat([f for f, _ in batch]))
-            loss_t = detection_loss(out, stack_targets([t for _, t in batch]), self.cfg.reg_weight)
+            loss_t = detection_loss(out, stack_targets([t for _, t in batch]), self.cfg.reg_weight, self.cfg.neg_weight)
             loss_t.backward()
+            for group in self.optimizer.param_groups:
+                group["lr"] = warmup_lr(self.cfg.online_lr, self.cfg.warmup_rounds, self.rounds + 1)
             self.optimizer.step()
             loss = float(loss_t.detach())
         self._replay.append(item)
         self.rounds += 1
         return loss
 
+    @_limited
     def train_round(self, frame: np.ndarray, box) -> float:
         """One training round on ``frame`` uint8 ``[N, N, 3]`` with the subject's ``box``
         (x1, y1, x2, y2 pixels). Returns the minibatch loss before the step. Bad input raises
@@ -348,6 +435,7 @@ class Trainee:
         b = check_box(box, size)
         return self._train_step(self._inputs(self._features(frame[None]), np.zeros(1, np.int64)), b)
 
+    @_limited
     def train_round_cached(self, cache: ViewCache, view_index: int, box) -> float:
         """:meth:`train_round` on view ``view_index`` of a prepared scene (bit-identical)."""
         self._check_cache(cache)
@@ -359,6 +447,7 @@ class Trainee:
         return self._train_step(src[int(view_index):int(view_index) + 1], b)
 
     # ----------------------------------------------------------------------------- detection
+    @_limited
     def detect(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Detections on one frame: boxes float32 ``[M, 4]`` (pixels) and scores float32 ``[M]``,
         best first (every local peak up to ``top_k``; the state draws those ≥ ``score_threshold``)."""
@@ -367,6 +456,7 @@ class Trainee:
             raise ValueError(f"frame must have shape [N, N, 3], got {frame.shape}")
         return self.detect_cached(self.prepare_views(frame[None]), [0])[0]
 
+    @_limited
     def detect_dense_cached(self, cache: ViewCache, view_indices) -> tuple[np.ndarray, np.ndarray]:
         """Detections on the given views of a prepared scene as fixed-size arrays: boxes float32
         ``[B, K, 4]`` and scores ``[B, K]`` (``K = top_k``), each view's best first (a score of 0
@@ -388,6 +478,7 @@ class Trainee:
         rows = (np.arange(b)[:, None] * n + cells).reshape(-1)
         return peak_boxes(cells, scores, self._cell_head.regression(h[rows]).reshape(b, k, 4), dcfg)
 
+    @_limited
     def detect_cached(self, cache: ViewCache, view_indices) -> list[tuple[np.ndarray, np.ndarray]]:
         """Detections on the given views of a prepared scene, one ``(boxes, scores)`` per view."""
         boxes, scores = self.detect_dense_cached(cache, view_indices)
@@ -395,12 +486,14 @@ class Trainee:
         return [(boxes[i][keep[i]], scores[i][keep[i]]) for i in range(len(scores))]
 
     # ------------------------------------------------------------------------------------ AP
+    @_limited
     def average_precision(self, frames: np.ndarray, gt_boxes: np.ndarray) -> float:
         """AP@0.5 of the current detector over ``frames`` uint8 ``[V, N, N, 3]`` against
         ``gt_boxes`` float ``[V, 4]`` (a NaN row where the subject is not visible)."""
         cache = self.prepare_views(frames)
         return self.average_precision_cached(cache, np.arange(cache.n_views), gt_boxes)
 
+    @_limited
     def average_precision_cached(self, cache: ViewCache, view_indices, gt_boxes: np.ndarray) -> float:
         """AP@0.5 over the given views of a prepared scene (``gt_boxes`` one row per index)."""
         idx = self._indices(cache, view_indices)

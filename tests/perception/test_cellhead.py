@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from perception.cellhead import CellHead, CellTargets, with_ones
+from perception.cellhead import CellHead, CellTargets, warmup_lr, with_ones
 from perception.detector import DetectorConfig, Head, detection_loss, make_targets
 
 CFG = DetectorConfig()
@@ -99,3 +99,41 @@ def test_float64_layers_are_refused():
     head = Head(CFG).double()
     with pytest.raises(ValueError, match="float32"):
         CellHead(head.hidden, head.out, lr=1e-2)
+
+
+@pytest.mark.parametrize("neg_weight", [1.0, 0.03])
+def test_warm_up_and_negative_weight_follow_torch_adam_with_lambda_lr(neg_weight):
+    # the reference: torch's Adam stepped by LambdaLR with the same linear factor, on
+    # detection_loss with the same negative weight; 25 steps cover the warm-up and after it
+    rng = np.random.default_rng(5)
+    ref, mine = _heads(6)
+    warmup = 10
+    opt = torch.optim.Adam(list(ref.hidden.parameters()) + list(ref.out.parameters()), lr=1e-2)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: min(1.0, (e + 1) / warmup))
+    cell = CellHead(mine.hidden, mine.out, lr=1e-2, neg_weight=neg_weight, warmup_steps=warmup)
+    for step in range(1, 26):
+        assert warmup_lr(1e-2, warmup, step) == pytest.approx(opt.param_groups[0]["lr"], rel=1e-12)
+        x, targets = _batch(rng)
+        opt.zero_grad()
+        loss_ref = detection_loss(ref.cells(x), targets, neg_weight=neg_weight)
+        loss_ref.backward()
+        opt.step()
+        sched.step()
+        loss = cell.train_step(with_ones(x.reshape(-1, x.shape[-1]).numpy()), CellTargets.from_detector(targets, L))
+        assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-3)
+        for a, b in zip((mine.hidden.weight, mine.hidden.bias, mine.out.weight, mine.out.bias),
+                        (ref.hidden.weight, ref.hidden.bias, ref.out.weight, ref.out.bias)):
+            np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), atol=2e-4)
+
+
+def test_the_first_warm_up_step_is_a_fraction_of_lr():
+    # Adam's first step moves every weight by its step size: lr / warmup_steps with the warm-up
+    rng = np.random.default_rng(7)
+    _, mine = _heads(8)
+    before = mine.out.weight.detach().clone()
+    cell = CellHead(mine.hidden, mine.out, lr=1e-2, warmup_steps=20)
+    x, targets = _batch(rng)
+    cell.train_step(with_ones(x.reshape(-1, x.shape[-1]).numpy()), CellTargets.from_detector(targets, L))
+    moved = (mine.out.weight.detach() - before).abs()
+    assert float(moved.max()) == pytest.approx(1e-2 / 20, rel=1e-3)
+    assert warmup_lr(1e-2, 0, 1) == 1e-2 and warmup_lr(1e-2, 20, 40) == 1e-2

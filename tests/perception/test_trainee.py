@@ -212,3 +212,35 @@ def test_a_subset_cache_detects_and_trains_like_the_views_it_holds(online_layers
     np.testing.assert_array_equal(s_sp, s_ref)
     with pytest.raises(ValueError, match="slot"):
         t.copy_view(spare, 4, cache, 0)
+
+
+def test_the_whole_head_setting_warms_up_and_weights_negatives_as_torch_adam_with_lambda_lr():
+    # online_layers="all" trains through torch: the reference is a copy of the head stepped by
+    # Adam under LambdaLR with the same linear factor, on detection_loss with the same negative weight
+    import copy
+
+    from perception.detector import detection_loss, make_targets
+    t = _random_trainee(online_layers="all", replay_size=0, warmup_rounds=4, neg_weight=0.1, lr=3e-3)
+    ref = copy.deepcopy(t.head)
+    opt = torch.optim.Adam(ref.parameters(), lr=3e-3)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda e: min(1.0, (e + 1) / 4))
+    frames, boxes = _frames(6)
+    cache = t.prepare_views(frames)
+    for i in range(6):
+        loss = t.train_round_cached(cache, i, boxes[i])
+        opt.zero_grad()
+        loss_ref = detection_loss(ref(cache.features[i:i + 1]), make_targets([boxes[i][None]], t.cfg.detector),
+                                  neg_weight=0.1)
+        loss_ref.backward()
+        opt.step()
+        sched.step()
+        assert loss == pytest.approx(float(loss_ref.detach()), rel=1e-5)
+        for a, b in zip(t.head.parameters(), ref.parameters()):
+            np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), atol=1e-6)
+
+
+@pytest.mark.parametrize("field,value", [("warmup_rounds", -1), ("warmup_rounds", 2.5), ("neg_weight", 0.0),
+                                         ("neg_weight", float("inf"))])
+def test_bad_first_round_settings_raise(field, value):
+    with pytest.raises(ValueError, match=field):
+        TraineeConfig(**{field: value})

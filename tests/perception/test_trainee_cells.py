@@ -59,15 +59,50 @@ def test_the_learning_rate_defaults_per_setting():
     assert t._cell_head.lr == 1e-2
 
 
-def test_blas_threads_is_applied_and_checked():
+def test_thread_limits_hold_while_the_trainee_computes_and_are_restored_after():
     import threadpoolctl
     with pytest.raises(ValueError, match="blas_threads"):
         TraineeConfig(blas_threads=0)
-    before = threadpoolctl.threadpool_info()
+    controller = threadpoolctl.ThreadpoolController()
+    blas = [lib for lib in controller.lib_controllers if lib.user_api == "blas"]
+    torch_before, blas_before = torch.get_num_threads(), [lib.get_num_threads() for lib in blas]
+    outside = (3 if torch_before != 3 else 2)           # a process setting the trainee must not keep
+    torch.set_num_threads(outside)
+    for lib in blas:
+        lib.set_num_threads(2)
     try:
-        _random_trainee(blas_threads=1)
-        assert all(p["num_threads"] == 1 for p in threadpoolctl.threadpool_info() if p["user_api"] == "blas")
+        t = _random_trainee(torch_threads=1, blas_threads=1)
+        assert torch.get_num_threads() == outside              # construction changes nothing
+        assert all(lib.get_num_threads() == 2 for lib in blas)
+        seen = []
+        hidden = t._cell_head.hidden
+
+        def spy(x):
+            seen.append((torch.get_num_threads(), [lib.get_num_threads() for lib in blas]))
+            return hidden(x)
+        t._cell_head.hidden = spy
+        frames, boxes = _frames(3)
+        t.detect(frames[0])                                    # nested: detect → prepare_views, detect_cached
+        cache = t.prepare_views(frames)
+        t.average_precision_cached(cache, np.arange(3), boxes)
+        assert seen and all(s == (1, [1] * len(blas)) for s in seen)
+        assert torch.get_num_threads() == outside               # restored after each call
+        assert all(lib.get_num_threads() == 2 for lib in blas)
     finally:
-        for p in before:
-            if p["user_api"] == "blas":
-                threadpoolctl.threadpool_limits(p["num_threads"], user_api="blas")
+        torch.set_num_threads(torch_before)
+        for lib, n in zip(blas, blas_before):
+            lib.set_num_threads(n)
+
+
+def test_owner_keys_are_never_reused():
+    # the address (id) of a collected trainee is soon reused by a new one, so an id-keyed stale
+    # cache would pass its check; the owner key is a process-wide counter
+    frame = _frames(1)[0]
+    keys, ids = [], set()
+    for _ in range(60):
+        t = _random_trainee()
+        keys.append(t.prepare_views(frame).owner_key)
+        ids.add(id(t))
+        del t
+    assert len(set(keys)) == len(keys)
+    assert len(ids) < len(keys)          # the premise: addresses were reused meanwhile
