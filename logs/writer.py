@@ -174,7 +174,8 @@ class MissionLog:
         with self._lock:
             self._check_open()
             self._writer.add_metadata(name, data)
-            self._file.flush()
+            self._file.flush()                      # in the OS now; fsynced by the next flush
+            self._dirty = True
 
     # --- channels ---------------------------------------------------------------------------------
 

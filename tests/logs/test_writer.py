@@ -134,6 +134,17 @@ def test_chunks_close_within_a_second_without_any_flush_call(tmp_path):
     assert path.stat().st_size > 0
 
 
+def test_metadata_is_in_the_file_as_soon_as_the_log_opens(tmp_path):
+    from logs.reader import read_log
+
+    path = tmp_path / "meta.mcap"
+    log = MissionLog(path, metadata=META, fsync=False)
+    try:
+        assert read_log(path).metadata["seeds"] == {"scene": "7", "policy": "11"}   # before any message
+    finally:
+        log.close()
+
+
 def test_refuses_to_overwrite_and_writes_nothing_after_close(tmp_path):
     path = tmp_path / "a.mcap"
     log = MissionLog(path, fsync=False)
