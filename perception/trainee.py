@@ -6,8 +6,12 @@ can be computed once per scene: that is the **cached path** the environment uses
 (:meth:`Trainee.prepare_views`, then ``*_cached``). The **plain path** (frames in) is the same code
 run on features computed on the spot, so both give bit-identical results (tested):
 
-* features are always computed one frame at a time (oneDNN's convolutions are not batch-size
-  invariant to the last bit, so batching frames would make the two paths drift by ~1e-7);
+* features are computed in chunks of ``FEATURE_BATCH`` frames (a plain call's single frame is a
+  chunk of one). On one torch thread, as the trainee runs, the backbone's and context block's
+  outputs do not depend on the chunk size to the last bit on these machines (checked on real
+  and random frames for chunks of 1, 7, 16, 30, 32 and 180; the bit-identity tests pin it), and a
+  scene's 180 views take ≈ 0.16 s instead of ≈ 0.5 s one frame at a time. A CPU where that does
+  not hold makes those tests fail (set ``FEATURE_BATCH = 1`` there);
 * the head runs on the same batch of features in both paths.
 
 **A training round** (:meth:`Trainee.train_round`) is one optimiser step (Adam, ``lr`` after a
@@ -39,8 +43,8 @@ then fixed per scene: :meth:`Trainee.prepare_views` computes it (``ViewCache.fro
 or an AP pass runs only the per-cell layers on it, in numpy with a hand-written gradient and Adam
 (:mod:`perception.cellhead`; the same arithmetic as torch's, about 3× faster on these shapes).
 ``"all"`` trains the whole head through torch's autograd and Adam (the issue #3 setting). The
-plain path computes the same frozen output one frame at a time, so the two paths stay
-bit-identical in either setting.
+plain path computes the same frozen output on its one frame, so the two paths stay bit-identical
+in either setting.
 """
 from __future__ import annotations
 
@@ -60,6 +64,9 @@ from perception.metrics import average_precision_dense
 from perception.weights import BASE_WEIGHTS, load_weights
 
 ONLINE_LAYERS = ("all", "cells")
+FEATURE_BATCH = 16
+"""Frames per backbone call when preparing a scene's views (see the module docstring: bit-identical
+to one frame at a time here, about 3× faster)."""
 DEFAULT_LR = {"all": 3e-3, "cells": 1e-2}
 """Online learning rate per setting, each chosen on the 20 validation scenes 10000-10019
 (docs/BENCHMARKS.md): the smallest rate with the best median oracle rounds to AP 0.85 that stays
@@ -310,9 +317,10 @@ class Trainee:
 
     # ------------------------------------------------------------------------------ features
     def _features(self, frames: np.ndarray) -> ViewCache:
-        """What the online layers take for ``frames``, computed one frame at a time."""
+        """What the online layers take for ``frames``, computed ``FEATURE_BATCH`` frames at a time."""
         with torch.no_grad():
-            feats = [self.backbone(frames_to_tensor(frames[i:i + 1])) for i in range(len(frames))]
+            feats = [self.backbone(frames_to_tensor(frames[i:i + FEATURE_BATCH]))
+                     for i in range(0, len(frames), FEATURE_BATCH)]
             if self._cells_only:
                 frozen = torch.cat([self.head.context(f) for f in feats]).numpy()
                 return ViewCache(self._key, frozen=with_ones(frozen))
