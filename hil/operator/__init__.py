@@ -1,0 +1,1 @@
+"""Operator clients: ``auto`` (the SITL harness's simulated human); the web operator comes later."""
