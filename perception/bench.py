@@ -27,10 +27,12 @@ from __future__ import annotations
 import argparse
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from perception import study
-from perception.metrics import average_precision
+if TYPE_CHECKING:              # imported where used: `curiosity --help` must not load torch
+    from perception import study
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,6 +85,8 @@ def timings(trainee, scene: study.SceneData, repeats: int) -> dict:
     few = max(3, repeats // 5)
     out["eval180_full_ms"] = _median_ms(lambda: trainee.average_precision(scene.rgb, scene.box), few)
 
+    from perception.metrics import average_precision
+
     def loop() -> float:
         dets = [trainee.detect(frame) for frame in scene.rgb]
         return average_precision([d[0] for d in dets], [d[1] for d in dets], scene.box)
@@ -97,6 +101,7 @@ def timings(trainee, scene: study.SceneData, repeats: int) -> dict:
 def run(args: argparse.Namespace) -> dict:
     import dataclasses
 
+    from perception import study
     from perception.trainee import Trainee, TraineeConfig
     if args.scenes < 1 or args.max_rounds < 50 or args.repeats < 1:
         raise ValueError("need --scenes ≥ 1, --max-rounds ≥ 50, --repeats ≥ 1")
