@@ -63,7 +63,7 @@ the game, hence truncation).
 from __future__ import annotations
 
 import time
-from collections import OrderedDict, defaultdict
+from collections import OrderedDict, defaultdict, deque
 from dataclasses import dataclass, field
 
 import gymnasium as gym
@@ -84,6 +84,9 @@ from policy.state import draw_state, position_vector
 
 VIEW_SIZE = 84
 """The agent's view (paper: 84×84, as in DQN)."""
+PREFETCH_AHEAD = 2
+"""Scenes drawn ahead and handed to the prefetch worker (two: a short episode does not leave the
+worker behind)."""
 MAX_VIEW_DRAWS = 10
 """Draws of training-mode reward views on one scene before another scene is taken when P_0 already
 reaches the win threshold (ours)."""
@@ -122,7 +125,7 @@ class EnvConfig:
     """Rendered scenes kept in memory (policy.scenes), and as many scenes' trainee caches
     (≈ 15 MB each)."""
     prefetch: bool = True
-    """Prepare the next episode's scene (views and the trainee's inputs) in a worker process while
+    """Prepare the next episodes' scenes (views and the trainee's inputs) in a worker process while
     this episode runs (policy.prefetch); False prepares each scene in this process at reset. The
     episodes are the same either way."""
     disk: DiskConfig = field(default_factory=DiskConfig)
@@ -183,7 +186,7 @@ class CuriosityEnv(gym.Env):
         self._eval_seeds = self._eval_seed_list() if cfg.mode == "eval" else ()
         self._eval_index = -1
         self._scene_rng: np.random.Generator | None = None
-        self._next_scene: int | None = None
+        self._upcoming: deque[int] = deque()     # the next episodes' scenes, drawn ahead
         self._scene_redraws = 0
         self._prefetch = None
         if cfg.prefetch and self.trainee.meta.get("source") != "modules":
@@ -222,11 +225,11 @@ class CuriosityEnv(gym.Env):
         forced = "scene_seed" in options
         if forced:
             scene_seed = self._check_scene_seed(int(options["scene_seed"]))
-            self._next_scene = None
+            self._upcoming.clear()
         elif self.cfg.mode == "train":
             if seed is not None or self._scene_rng is None:   # the scene sequence follows the seed
                 self._scene_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
-                self._next_scene = None
+                self._upcoming.clear()
                 if self._prefetch is not None:
                     self._prefetch.drop_others()
             scene_seed = self._draw_scene()
@@ -234,7 +237,8 @@ class CuriosityEnv(gym.Env):
             self._eval_index = seed % len(self._eval_seeds) if seed is not None else \
                 (self._eval_index + 1) % len(self._eval_seeds)
             scene_seed = self._eval_seeds[self._eval_index]
-            self._next_scene = self._eval_seeds[(self._eval_index + 1) % len(self._eval_seeds)]
+            n = len(self._eval_seeds)
+            self._upcoming = deque(self._eval_seeds[(self._eval_index + i) % n] for i in range(1, PREFETCH_AHEAD + 1))
         self._load_scene(scene_seed)
         self.profile_s["scene"] += time.perf_counter() - t0
         if not self.views.visible.any():
@@ -259,20 +263,20 @@ class CuriosityEnv(gym.Env):
                 self._load_scene(self._draw_scene())
         else:
             self._set_reward_views(np.arange(self.cfg.disk.n_views))
-        if self._prefetch is not None and self._next_scene is not None \
-                and self._next_scene not in self._feature_caches:
-            self._prefetch.request(self._next_scene)
+        if self._prefetch is not None:
+            for upcoming in self._upcoming:
+                if upcoming not in self._feature_caches:
+                    self._prefetch.request(upcoming)
         info = {"ap": self.ap, "p0": self.p0, "t_elapsed": 0.0, "clicks": 0, "tracking": False,
                 "scene_seed": self.scene_seed, "orbit": self.k, "angle": self.j}
         return self._obs(), info
 
     def _draw_scene(self) -> int:
-        """The next training scene: the one drawn ahead (and prefetched) at the last reset, if any."""
-        scene_seed = self._next_scene
-        if scene_seed is None:
-            scene_seed = int(self._pool[self._scene_rng.integers(len(self._pool))])
-        self._next_scene = int(self._pool[self._scene_rng.integers(len(self._pool))])
-        return scene_seed
+        """The next training scene, in the scene generator's order: the oldest of those drawn
+        ahead (and being prefetched), topped up to ``PREFETCH_AHEAD`` ahead."""
+        while len(self._upcoming) < PREFETCH_AHEAD + 1:
+            self._upcoming.append(int(self._pool[self._scene_rng.integers(len(self._pool))]))
+        return self._upcoming.popleft()
 
     def _load_scene(self, scene_seed: int) -> None:
         """The scene's views and the trainee's inputs for them: from memory (the last
