@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
             continue
         module = importlib.import_module(module_name)
         p = names.add_parser(name, help=(module.__doc__ or "").strip().splitlines()[0],
-                             description=module.__doc__)
+                             description=module.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
         p.add_argument("--json", action="store_true",
                        help="also print the figures as one JSON object on the last line")
         module.add_arguments(p)
