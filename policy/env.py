@@ -231,7 +231,7 @@ class CuriosityEnv(gym.Env):
                 self._scene_rng = np.random.default_rng(int(self.np_random.integers(2**63)))
                 self._upcoming.clear()
                 if self._prefetch is not None:
-                    self._prefetch.drop_others()
+                    self._prefetch.drop_all()
             scene_seed = self._draw_scene()
         else:
             self._eval_index = seed % len(self._eval_seeds) if seed is not None else \

@@ -21,6 +21,7 @@ import queue
 import subprocess
 import sys
 import threading
+import time
 import traceback
 from pathlib import Path
 
@@ -85,6 +86,8 @@ class ScenePrefetcher:
         self._proc: subprocess.Popen | None = None
         self._pending: list[int] = []
         self._ready: dict[int, dict] = {}
+        self._unwanted: set[int] = set()       # asked for before a reseed: dropped when they arrive
+        self._lost = False                     # the worker failed: no new one is started
         self.errors: list[str] = []
         self.stats = {"requested": 0, "taken": 0, "waited_s": 0.0}
 
@@ -119,9 +122,42 @@ class ScenePrefetcher:
             return False
         return self._ready_event.wait(self.timeout_s if timeout_s is None else timeout_s)
 
+    def _accept(self, got) -> None:
+        """File one answer of the worker: arrays into ``_ready``, an error into ``errors``."""
+        got_seed, arrays, error = got
+        self._pending.remove(got_seed)
+        if got_seed in self._unwanted:
+            self._unwanted.discard(got_seed)
+        elif error is not None:
+            self.errors.append(f"scene {got_seed}: {error}")
+        else:
+            self._ready[got_seed] = arrays
+
+    def _drain(self) -> None:
+        """File the answers that have arrived, without waiting."""
+        while self._proc is not None:
+            try:
+                got = self._results.get_nowait()
+            except queue.Empty:
+                return
+            if got is None:
+                self._fail("the prefetch worker stopped")
+                return
+            self._accept(got)
+
+    def _fail(self, why: str) -> None:
+        self.errors.append(f"{why}; preparing scenes in this process from now on")
+        self._lost = True
+        self.close()
+
     def request(self, seed: int) -> None:
-        """Start preparing ``seed`` (no-op if it is already asked for or ready)."""
+        """Start preparing ``seed`` (no-op if it is already asked for or ready, if ``MAX_AHEAD``
+        scenes are in hand, or if the worker was lost)."""
         seed = int(seed)
+        self._drain()
+        if self._lost:
+            return
+        self._unwanted.discard(seed)           # asked for again after a reseed: wanted after all
         if seed in self._pending or seed in self._ready or len(self._pending) + len(self._ready) >= MAX_AHEAD:
             return
         try:
@@ -129,8 +165,7 @@ class ScenePrefetcher:
                 self._start()
             _send(self._proc.stdin, seed)
         except OSError as e:                               # the worker could not start or has died
-            self.errors.append(f"scene {seed}: the prefetch worker is gone ({e})")
-            self.close()
+            self._fail(f"scene {seed}: the prefetch worker is gone ({e})")
             return
         self._pending.append(seed)
         self.stats["requested"] += 1
@@ -138,8 +173,6 @@ class ScenePrefetcher:
     def take(self, seed: int) -> dict | None:
         """The prepared arrays of ``seed`` if it was asked for (waiting for it if needed), else None.
         A worker that failed or died yields None and the caller prepares the scene itself."""
-        import time
-
         seed = int(seed)
         if seed not in self._pending and seed not in self._ready:
             return None
@@ -150,27 +183,21 @@ class ScenePrefetcher:
             except queue.Empty:
                 got = None
             if got is None:
-                self.errors.append(f"scene {seed}: no answer from the prefetch worker in {self.timeout_s} s "
-                                   f"(it stopped or hangs); preparing scenes in this process")
-                self.close()
+                self._fail(f"scene {seed}: no answer from the prefetch worker in {self.timeout_s} s "
+                           f"(it stopped or hangs)")
                 return None
-            got_seed, arrays, error = got
-            self._pending.remove(got_seed)
-            if error is not None:
-                self.errors.append(f"scene {got_seed}: {error}")
-                if got_seed == seed:
-                    return None
-                continue
-            self._ready[got_seed] = arrays
-            while len(self._ready) > MAX_AHEAD:              # asked for, never taken (a reseeded env)
-                self._ready.pop(next(iter(self._ready)))
+            self._accept(got)
+            if seed not in self._pending and seed not in self._ready:    # the worker failed on it
+                return None
         self.stats["waited_s"] += time.perf_counter() - t0
         self.stats["taken"] += 1
         return self._ready.pop(seed)
 
-    def drop_others(self, keep: int | None = None) -> None:
-        """Forget prepared scenes other than ``keep`` (a reseeded env drew a new sequence)."""
-        self._ready = {s: a for s, a in self._ready.items() if s == keep}
+    def drop_all(self) -> None:
+        """Forget every scene asked for so far (a reseeded env drew a new sequence): prepared ones
+        now, pending ones when they arrive."""
+        self._ready.clear()
+        self._unwanted.update(self._pending)
 
     def close(self) -> None:
         if self._proc is not None:
@@ -185,6 +212,7 @@ class ScenePrefetcher:
             self._proc = None
         self._pending.clear()
         self._ready.clear()
+        self._unwanted.clear()
 
     def __del__(self) -> None:
         try:

@@ -27,3 +27,25 @@ def test_take_without_a_request_and_a_worker_error():
         assert pf.take(-1) is None and len(pf.errors) == 1 and "scene -1" in pf.errors[0]
     finally:
         pf.close()
+
+
+def test_a_reseed_drops_what_was_asked_for_and_a_lost_worker_stays_lost(tmp_path):
+    from perception.world import seeds
+    a, b, c = (int(s) for s in seeds.TRAIN_SEEDS[:3])
+    pf = ScenePrefetcher(84, tmp_path, None, Trainee().cfg, timeout_s=120)
+    try:
+        pf.request(a)
+        pf.request(b)
+        pf.drop_all()                                     # the env was reseeded: a and b are stale
+        pf.request(c)
+        got = pf.take(c)
+        assert got is not None and got["rgb"].shape == (180, 84, 84, 3) and got["inputs"].dtype == np.float32
+        assert pf.take(a) is None and pf.take(b) is None and not pf._ready and not pf.errors
+        pf._proc.kill()                                   # the worker dies
+        pf._proc.wait()
+        pf.request(a)
+        assert pf.take(a) is None and pf.errors and pf._proc is None
+        pf.request(b)                                     # no new worker is started
+        assert pf._proc is None and pf.take(b) is None
+    finally:
+        pf.close()
