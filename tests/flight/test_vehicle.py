@@ -226,9 +226,33 @@ def test_link_loss_holds_then_returns(tmp_path):
         sitl.stop()
 
 
-def fly_short_mission(speed: float, log_path) -> tuple[float, tuple[float, float, float]]:
-    """Arm, take off to 5 m, fly 8 m north; returns (vehicle seconds from arming to arrival, ENU)."""
-    sitl = SitlProcess(speed, log_path)
+async def record_track(v: Vehicle, track: list) -> None:
+    """Append (vehicle s, ENU) on every telemetry update until cancelled."""
+    async with v._changed:
+        while True:
+            if v.position is not None and v.frame is not None:
+                sample = (v.vehicle_time_s, v.enu_m())
+                if not track or sample[0] > track[-1][0]:
+                    track.append(sample)
+            await v._changed.wait()
+
+
+def first_time(track, predicate) -> float:
+    return next(t for t, enu in track if predicate(enu))
+
+
+def fly_short_mission(speed: float, log_path) -> tuple[float, float, tuple[float, float, float]]:
+    """Arm, take off to 5 m, fly 8 m north.
+
+    Returns the vehicle's own climb time (lift-off to 4.5 m), its transit time (leaving the hover
+    point to within 0.5 m of the goal), both read from the telemetry track in vehicle seconds, and
+    where it ended (ENU). Client round trips are left out on purpose: a command that takes w wall
+    seconds to reach the vehicle costs K·w vehicle seconds at speed K, so the time from the
+    client's ``arm()`` to its ``goto`` returning is not the same at speed 1 and 10, while the
+    vehicle's motion must be. MPC_XY_CRUISE is set to the cruise speed so that the goto does not
+    start at another speed before DO_CHANGE_SPEED arrives.
+    """
+    sitl = SitlProcess(speed, log_path, params={"MPC_XY_CRUISE": S_A})
     loop = LoopThread()
     try:
         v = Vehicle(config(sitl.url))
@@ -236,16 +260,23 @@ def fly_short_mission(speed: float, log_path) -> tuple[float, tuple[float, float
         async def mission():
             await v.connect()
             await v.wait_healthy()
-            t0 = v.vehicle_time_s
+            track: list = []
+            recorder = asyncio.create_task(record_track(v, track), name="test.track")
             await v.arm()
             await v.takeoff(5.0)
-            lat, lon, alt = v.frame.enu_to_geodetic(0.0, DISK.r_max_m + 8.0, 5.0)
+            hover = v.enu_m()
+            goal = (0.0, DISK.r_max_m + 8.0, 5.0)
+            lat, lon, alt = v.frame.enu_to_geodetic(*goal)
             await v.goto_location(lat, lon, alt, 0.0)
-            t1 = v.vehicle_time_s
             await v.sleep_vehicle_s(1.0)
-            enu = v.enu_m()
+            end = v.enu_m()
+            recorder.cancel()
+            await asyncio.gather(recorder, return_exceptions=True)
             await v.close()
-            return t1 - t0, enu
+            climb_s = first_time(track, lambda p: p[2] >= 4.5) - first_time(track, lambda p: p[2] > 0.3)
+            leave = first_time(track, lambda p: p[1] - hover[1] > 0.3)
+            arrive = first_time(track, lambda p: p[1] > hover[1] + 0.3 and math.dist(p, goal) <= 0.5)
+            return climb_s, arrive - leave, end
 
         return loop.run(mission(), 90)
     finally:
@@ -255,8 +286,10 @@ def fly_short_mission(speed: float, log_path) -> tuple[float, tuple[float, float
 
 @pytest.mark.slow
 def test_same_mission_at_speed_1_and_10(tmp_path):
-    t1, end1 = fly_short_mission(1.0, tmp_path / "x1.log")
-    t10, end10 = fly_short_mission(10.0, tmp_path / "x10.log")
-    assert 3.0 < t1 < 15.0
-    assert abs(t10 - t1) <= 0.05 * t1, (t1, t10)
+    climb1, transit1, end1 = fly_short_mission(1.0, tmp_path / "x1.log")
+    climb10, transit10, end10 = fly_short_mission(10.0, tmp_path / "x10.log")
+    assert 1.0 < climb1 < 10.0 and 2.0 < transit1 < 10.0, (climb1, transit1)
+    # Telemetry at speed 10 is capped at 200 messages a wall second: samples 0.05 vehicle s apart.
+    assert abs(climb10 - climb1) <= 0.05 * climb1 + 0.1, (climb1, climb10)
+    assert abs(transit10 - transit1) <= 0.05 * transit1 + 0.1, (transit1, transit10)
     assert math.dist(end1, end10) < 0.3, (end1, end10)
