@@ -275,10 +275,19 @@ class Vehicle:
         home = self._latest["home"]
         c = self.cfg
         if c.origin_lat_deg is None:
-            origin = GeoOrigin(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+            self.place_disk(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
         else:
-            origin = GeoOrigin(c.origin_lat_deg, c.origin_lon_deg, c.origin_alt_m)
-        self.frame = DiskFrame(origin, c.disk)
+            self.place_disk(c.origin_lat_deg, c.origin_lon_deg, c.origin_alt_m)
+
+    @property
+    def home(self) -> tuple[float, float, float] | None:
+        """Home (lat deg, lon deg, alt m AMSL) as the autopilot reports it; None before it does."""
+        h = self._latest.get("home")
+        return None if h is None else (h.latitude_deg, h.longitude_deg, h.absolute_altitude_m)
+
+    def place_disk(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """Put the disk centre (the aim point on the ground) at a geodetic point (alt: AMSL)."""
+        self.frame = DiskFrame(GeoOrigin(lat_deg, lon_deg, alt_m), self.cfg.disk)
 
     async def arm(self) -> None:
         await self._call("arm", self.action.arm())

@@ -1,0 +1,79 @@
+"""``curiosity fly``: the flight daemon (hil.mission.daemon), one mission from take-off to landing."""
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import signal
+import sys
+
+from hil.cli import UsageError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "fly", help="the flight daemon: take off, learn over the disk, ask the operator, land, log to MCAP",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Fly one learning mission: connect to the autopilot over MAVSDK, take off to the disk "
+        "height, and step the policy over the disk (stay, ask the operator over Zenoh, move), training the "
+        "trainee on the camera frames with real flight timing, until the mission time is spent or (SITL) AP "
+        "wins; then return and land. Everything goes to an MCAP log (printed at the end as 'log: PATH').\n\n"
+        "Today the daemon needs the SITL's scene views (curiosity sitl --scene-seed S) to score its "
+        "trainee. The config file is TOML (sections vehicle, mission, zenoh, log; see "
+        "hil/mission/config.py); the options below override it. A bad value stops the daemon before "
+        "it connects, so the vehicle is never armed.")
+    p.add_argument("--config", default=None, metavar="FILE", help="TOML configuration file (default: built-in defaults)")
+    p.add_argument("--policy", default=None, metavar="heuristic|random|PATH",
+                   help="the policy (default heuristic until the trained agent ships)")
+    p.add_argument("--platform", default=None, choices=("A", "B", "native"),
+                   help="platform profile: A (2.5 m/s, rounds padded to 0.305 s), B (10 m/s, 2.5 s), native (A's "
+                   "speed, no padding); default A")
+    p.add_argument("--seconds", type=float, default=None, metavar="S", help="mission time in vehicle seconds (default 300)")
+    p.add_argument("--url", default=None, help="MAVSDK URL of the autopilot (default udpin://0.0.0.0:14540)")
+    p.add_argument("--vehicle", default=None, metavar="NAME", help="vehicle name in the Zenoh keys (default sitl)")
+    p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
+    p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to (repeatable)")
+    p.add_argument("--log", default=None, metavar="FILE.mcap", help="write the log here (default out/missions/mission-*.mcap)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object as the last line")
+    p.set_defaults(func=run)
+
+
+def build_config(args: argparse.Namespace):
+    from hil.mission.config import ConfigError, load_config
+
+    overrides = {"policy": args.policy, "platform": args.platform, "seconds": args.seconds, "url": args.url,
+                 "vehicle": args.vehicle, "log_path": args.log,
+                 "listen": tuple(args.listen) if args.listen else None,
+                 "connect": tuple(args.connect) if args.connect else None}
+    if args.connect and not args.listen:
+        overrides["listen"] = ()
+    try:
+        return load_config(args.config, **overrides)
+    except ConfigError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = build_config(args)       # everything checked before anything connects
+    from hil.mission.daemon import fly
+    from logs.summary import format_text, summarize_file
+
+    async def main():
+        task = asyncio.current_task()
+        loop = asyncio.get_running_loop()
+        loop.add_signal_handler(signal.SIGTERM, task.cancel)
+        return await fly(cfg)
+
+    try:
+        result = asyncio.run(main())
+    except asyncio.CancelledError:
+        print("curiosity fly: stopped by SIGTERM", file=sys.stderr)
+        return 143
+    summary = summarize_file(result.log_path)
+    print(format_text(summary, result.log_path))
+    print(f"log: {result.log_path}")
+    if args.json:
+        print(json.dumps(summary.as_json()))
+    return 0

@@ -1,0 +1,418 @@
+"""The flight daemon (``curiosity fly``): DESIGN §4's loop around :class:`hil.mission.step.MissionStepper`.
+
+    result = asyncio.run(fly(load_config("daemon.toml")))
+
+Tasks, each named: MAVSDK's telemetry streams (``vehicle.telemetry.*``, owned by
+:class:`flight.vehicle.Vehicle`); the camera feed and the truth feed (Zenoh callbacks handed to
+the loop, :mod:`hil.mission.feeds`); operator presence (:class:`hil.link.operator_link.OperatorLink`);
+``mission.log.vehicle`` (the vehicle's location, twice a second); ``mission.decisions`` (this
+module's step loop). The trainee and the tracker compute on two one-thread executors, so a
+training round, a tracker update and the flight overlap and never block the loop.
+
+**A mission.** Query the scene's disk views (SITL: ``sim/views``) and score the base trainee on
+them (P_0); wait up to ``operator_wait_s`` for an operator; arm, take off to the disk height over
+home, face the centre from the start point; then steps until the mission time (the sum of the
+steps' times) is spent or, in SITL, AP wins; then return and land. Each step takes the newest
+frame and the pose snapped to the grid, decides, and carries the command out with real timing:
+a training round runs in the executor and, on platform A or B, is padded on the vehicle clock to
+the profile's t_train; a move flies ``goto_grid`` while the round runs and the tracker follows the
+frames that arrive; a request publishes the frame and awaits the first valid reply (deadline in
+vehicle seconds, turned into wall seconds by the measured clock rate). ``t_i`` is the vehicle
+clock from the decision's frame being taken to the command's end; the AP scoring after a step
+(a SITL measurement, not part of flying) is left out of it.
+
+**Faults.** No frame for ``frame_timeout_s``: hold, log, and go on when frames return (give up
+and return home after ``LOST_CAMERA_GIVE_UP_S``). An operator reply that is malformed, for an
+unknown or expired request, or outside the image is rejected by the link, logged on
+``/annotation/reply`` with its reason, and the mission goes on. Any other error returns the
+vehicle home before it is raised.
+"""
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import functools
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from flight.timing import PLATFORMS, TimingConfig
+from hil.link.frame import CameraFrame
+from hil.link.keys import VehicleKeys
+from hil.link.operator_link import Outcome, OperatorLink, Rejection
+from hil.link.session import open_session
+from hil.mission.config import DaemonConfig
+from hil.mission.feeds import ClockRate, FrameFeed, TruthFeed
+from hil.mission.step import MissionStepper, StepRecord
+from perception.frames import FrameGeometry
+
+log = logging.getLogger("hil.mission")
+
+LOST_CAMERA_GIVE_UP_S = 60.0
+"""Wall seconds without frames after which the daemon stops waiting and returns home."""
+VIEWS_TIMEOUT_S = 30.0
+"""Wall seconds to wait for the SITL's ``sim/views`` answer."""
+
+
+def _ns(t_s: float) -> int:
+    return max(0, int(round(t_s * 1e9)))
+
+
+@dataclass
+class MissionResult:
+    log_path: Path
+    steps: list[StepRecord] = field(default_factory=list)
+    p0: float = 0.0
+    ap: float = 0.0
+    clicks: int = 0
+    won: bool = False
+    frames_received: int = 0
+    frames_dropped: int = 0
+    rejections: int = 0
+    requests_sent: int = 0
+    decision_ms: list[float] = field(default_factory=list)
+    """Wall ms from the decision's frame arriving to its command starting, per step."""
+    cpu_s: float = 0.0
+    wall_s: float = 0.0
+
+
+class Daemon:
+    """One mission; :meth:`run` does it all. Construct inside a running loop."""
+
+    def __init__(self, cfg: DaemonConfig, session, mission_log, scene_views):
+        from perception.trainee import Trainee, TraineeConfig
+        from policy.baselines import make_policy
+        from policy.reward import RewardConfig
+
+        self.cfg = cfg
+        self.keys = VehicleKeys(cfg.vehicle)
+        self.session = session
+        self.mlog = mission_log
+        self.loop = asyncio.get_running_loop()
+        self.views = scene_views
+        self.profile = PLATFORMS[cfg.profile_name]
+        self.timing = TimingConfig(self.profile, t_click_s=cfg.click_s)
+        self.trainee = Trainee(TraineeConfig(seed=cfg.seed))
+        self._trainee_exec = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="trainee")
+        self._tracker_exec = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="tracker")
+        self.policy = make_policy(cfg.policy, seed=cfg.seed, platform=cfg.profile_name)
+        self.stepper = MissionStepper(self.views.disk, self.timing, RewardConfig(), self.trainee, self.policy)
+        self.rate = ClockRate()
+        self.result = MissionResult(Path(mission_log.path))
+        self.frames = FrameFeed(session, self.keys.camera_frame, on_frame=self._log_frame)
+        self.truth = TruthFeed(session, self.keys.sim_truth)
+        self.link = OperatorLink(session, cfg.vehicle, on_reject=self._log_rejection,
+                                 on_presence=self._log_presence)
+        self.geometry: FrameGeometry | None = None
+        self.vehicle = None
+        self._cache = None
+        self._t_frame_wall: dict[int, float] = {}
+
+    # -- compute off the loop ------------------------------------------------------------------
+    async def _trainee(self, fn, *args, **kw):
+        return await self.loop.run_in_executor(self._trainee_exec, functools.partial(fn, *args, **kw))
+
+    async def _tracker(self, fn, *args):
+        return await self.loop.run_in_executor(self._tracker_exec, functools.partial(fn, *args))
+
+    def _score(self) -> float:
+        return self.trainee.average_precision_cached(self._cache, np.arange(self.views.n_views), self.views.boxes)
+
+    def _view(self, frame: CameraFrame) -> np.ndarray:
+        rgb = cv2.cvtColor(cv2.imdecode(np.frombuffer(frame.jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        if self.geometry is None or (self.geometry.width_px, self.geometry.height_px) != (frame.width_px, frame.height_px):
+            self.geometry = FrameGeometry(frame.width_px, frame.height_px, self.views.size)
+        return self.geometry.view(rgb)
+
+    # -- logging (loop thread) -------------------------------------------------------------------
+    def _log_frame(self, frame: CameraFrame) -> None:
+        t_ns = _ns(frame.stamp_s)
+        self._t_frame_wall[frame.seq] = self.loop.time()
+        self.mlog.camera_image(t_ns, jpeg=frame.jpeg)
+        w, x, y, z = frame.orientation_wxyz
+        self.mlog.transform(t_ns, parent_frame="disk", child_frame="camera",
+                            translation_m=frame.position_enu_m, rotation_xyzw=(x, y, z, w))
+
+    def _log_rejection(self, rej: Rejection) -> None:
+        self.result.rejections += 1
+        self.mlog.annotation_reply(self._now_ns(), request_id=rej.request_id, operator=rej.operator or "unknown",
+                                   status="rejected", reason=f"{rej.reason.value}: {rej.detail}")
+
+    def _log_presence(self, online: frozenset[str]) -> None:
+        self.mlog.log(self._now_ns(), f"operators online: {', '.join(sorted(online)) or 'none'}", name="hil.link")
+
+    def _now_ns(self) -> int:
+        t = self.vehicle.vehicle_time_s if self.vehicle is not None else float("nan")
+        return _ns(t) if t == t else 0
+
+    def _note(self, message: str, level: str = "info") -> None:
+        getattr(log, "warning" if level == "warning" else "info")(message)
+        self.mlog.log(self._now_ns(), message, level=level, name="hil.mission")
+
+    async def _log_vehicle(self) -> None:
+        while True:
+            p = self.vehicle.position
+            if p is not None:
+                self.mlog.vehicle_location(self._now_ns(), lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
+                                           alt_m=p.absolute_altitude_m)
+            self.rate.sample(self.loop.time(), self.vehicle.vehicle_time_s)
+            await asyncio.sleep(0.5)
+
+    # -- the mission -------------------------------------------------------------------------------
+    async def run(self, vehicle) -> MissionResult:
+        self.vehicle = vehicle
+        cfg, res = self.cfg, self.result
+        t_wall0, cpu0 = time.perf_counter(), time.process_time()
+        self._cache = await self._trainee(self.trainee.prepare_views, self.views.rgb)
+        self.stepper.p0 = self.stepper.ap = res.p0 = res.ap = await self._trainee(self._score)
+        self._note(f"scene {self.views.scene_seed}: P_0 = {res.p0:.3f} over {self.views.n_views} views")
+        await vehicle.connect()
+        await vehicle.wait_healthy()
+        if cfg.origin is None:
+            from hil.sim.placement import default_disk_origin
+            vehicle.place_disk(*default_disk_origin(*vehicle.home, self.views.disk))
+        else:
+            vehicle.place_disk(*cfg.origin)
+        logger = asyncio.create_task(self._log_vehicle(), name="mission.log.vehicle")
+        try:
+            if not await self.link.wait_for_operator(cfg.operator_wait_s):
+                self._note(f"no operator online after {cfg.operator_wait_s:g} s: flying, asking nobody", "warning")
+            await vehicle.arm()
+            await vehicle.takeoff(self.views.disk.h_m)
+            k0, j0 = self.views.disk.n_orbits - 1, 0
+            await vehicle.goto_grid(k0, j0)
+            self._note(f"on the disk at grid point ({k0}, {j0}); mission of {cfg.seconds:g} s, "
+                       f"policy {cfg.policy}, platform {cfg.platform}")
+            decisions = asyncio.create_task(self._steps(), name="mission.decisions")
+            await decisions
+        finally:
+            try:
+                if vehicle.armed:
+                    self._note("returning home")
+                    await vehicle.return_to_launch(wait=True)
+                    self._note("landed and disarmed")
+            finally:
+                logger.cancel()
+                await asyncio.gather(logger, return_exceptions=True)
+                res.wall_s = time.perf_counter() - t_wall0
+                res.cpu_s = time.process_time() - cpu0
+                res.frames_received, res.frames_dropped = self.frames.received, self.frames.dropped
+        return res
+
+    async def _steps(self) -> None:
+        cfg, res, st = self.cfg, self.result, self.stepper
+        last_seq = None
+        while st.t_elapsed_s < cfg.seconds:
+            frame = await self._wait_frame(last_seq)
+            if frame is None:
+                raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
+            last_seq = frame.seq
+            rec = await self._step(frame)
+            res.steps.append(rec)
+            res.ap, res.clicks = rec.ap, rec.clicks
+            if cfg.end_on_win and rec.reward.get("win"):
+                res.won = True
+                self._note(f"won at step {rec.index}: AP {rec.ap:.3f} (P_0 {rec.p0:.3f}) after {rec.t_elapsed_s:.1f} s")
+                break
+            last_seq = max(last_seq, self.frames.newest.seq if self.frames.newest else last_seq)
+
+    async def _wait_frame(self, after_seq: int | None) -> CameraFrame | None:
+        frame = await self.frames.next(after_seq, self.cfg.frame_timeout_s)
+        if frame is not None:
+            return frame
+        self._note(f"no camera frame for {self.cfg.frame_timeout_s:g} s: holding", "warning")
+        await self.vehicle.hold()
+        frame = await self.frames.next(after_seq, LOST_CAMERA_GIVE_UP_S)
+        if frame is not None:
+            self._note("camera frames are back: going on")
+        return frame
+
+    async def _round(self, view: np.ndarray, box) -> None:
+        """One training round, padded on the vehicle clock to the profile's t_train."""
+        t0 = self.vehicle.vehicle_time_s
+        await self._trainee(self.stepper.train, view, box)
+        if self.cfg.pad_rounds:
+            remaining = self.profile.t_train_s - (self.vehicle.vehicle_time_s - t0)
+            if remaining > 0:
+                await self.vehicle.sleep_vehicle_s(remaining)
+
+    async def _follow(self, after_seq: int) -> int:
+        """Update the tracker on the newest frame newer than ``after_seq``; its seq."""
+        frame = self.frames.newest
+        if frame is None or frame.seq <= after_seq:
+            return after_seq
+        self.frames.take()
+        await self._tracker(self.stepper.track, self._view(frame))
+        return frame.seq
+
+    async def _step(self, frame: CameraFrame) -> StepRecord:
+        v, st, cfg = self.vehicle, self.stepper, self.cfg
+        t0 = v.vehicle_time_s
+        arrived_wall = self._t_frame_wall.pop(frame.seq, self.loop.time())
+        for seq in [s for s in self._t_frame_wall if s < frame.seq]:
+            del self._t_frame_wall[seq]
+        view = self._view(frame)
+        k, j = v.grid_position()
+        cmd = await self._trainee(st.decide, view, k, j, operator_online=bool(self.link.operators_online()))
+        self.result.decision_ms.append((self.loop.time() - arrived_wall) * 1e3)
+        self._log_decision(frame, view)
+        if cmd.note:
+            self._note(f"step {st.steps}: {cmd.note}")
+        trained = annotated = asked = False
+        seq = frame.seq
+        if cmd.kind == "train":
+            await self._round(view, cmd.train_box)
+            trained = True
+            seq = await self._follow(seq)
+        elif cmd.kind == "idle":
+            await v.sleep_vehicle_s(self.timing.idle_s)
+        elif cmd.kind == "ask":
+            asked = True
+            annotated = await self._ask(frame, view)
+            trained = annotated
+        else:  # move: fly while the round runs; the tracker follows the frames on the way
+            goto = asyncio.create_task(v.goto_grid(*cmd.target), name="mission.goto")
+            rnd = asyncio.create_task(self._round(view, cmd.train_box)) if cmd.train_box is not None else None
+            while not goto.done():
+                seq = await self._follow(seq)
+                await asyncio.wait({goto}, timeout=0.05)
+            await goto
+            if rnd is not None:
+                await rnd
+                trained = True
+            seq = await self._follow(seq)
+        t_i = max(0.0, v.vehicle_time_s - t0)
+        ap = await self._trainee(self._score)
+        rec = st.finish(cmd, t_i_s=t_i, ap=ap, trained=trained, annotated=annotated, asked=asked)
+        self.mlog.policy_step(self._now_ns(), index=rec.index, action=rec.action, t_i_s=rec.t_i_s,
+                              t_model_s=rec.t_model_s, t_elapsed_s=rec.t_elapsed_s, ap=rec.ap, p0=rec.p0,
+                              reward=rec.reward, clicks=rec.clicks, orbit=rec.orbit, angle=rec.angle,
+                              q_values=rec.q_values)
+        return rec
+
+    async def _ask(self, frame: CameraFrame, view: np.ndarray) -> bool:
+        """A request on ``frame``; True when it came back with a box the trainee trained on."""
+        cfg, st = self.cfg, self.stepper
+        budget_wall_s = cfg.request_deadline_s / self.rate.rate
+        sent_ns = self._now_ns()
+        self.result.requests_sent += 1
+        task = asyncio.create_task(self.link.request(
+            frame.jpeg, frame.width_px, frame.height_px, budget_wall_s, frame_stamp_s=frame.stamp_s,
+            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s), name="mission.request")
+        await asyncio.sleep(0)
+        result = await task
+        rid = result.request_id or "none"
+        if result.request_id is not None:
+            self.mlog.annotation_request(sent_ns, request_id=rid, deadline_ns=sent_ns + _ns(cfg.request_deadline_s),
+                                         frame_t_ns=_ns(frame.stamp_s), operators=sorted(self.link.operators_online()))
+        if result.outcome is Outcome.BOX:
+            self.mlog.annotation_reply(self._now_ns(), request_id=rid, operator=result.operator or "unknown",
+                                       status="accepted", box_px=list(result.box))
+            box_view = self.geometry.box_to_view(result.box)
+            if box_view is None:
+                self._note(f"request {rid}: the box lies outside the trainee's view; not tracking")
+                await self._tracker(st.answered, view, None)
+                return False
+            await self._tracker(st.answered, view, box_view)
+            await self._round(view, box_view)
+            return True
+        if result.outcome is Outcome.NO_TARGET:
+            self.mlog.annotation_reply(self._now_ns(), request_id=rid, operator=result.operator or "unknown",
+                                       status="accepted", no_target=True)
+            await self._tracker(st.answered, view, None)
+            return False
+        self._note(f"request {rid}: {result.outcome.value}; the mission goes on", "warning")
+        return False
+
+    def _log_decision(self, frame: CameraFrame, view: np.ndarray) -> None:
+        truth = self.truth.get(frame.stamp_s)
+        g = self.geometry
+        boxes, scores = self.stepper.last_detections
+        keep = scores >= self.trainee.cfg.score_threshold
+        track = self.stepper.track_box
+        self.mlog.camera_annotations(
+            _ns(frame.stamp_s), truth_box_px=None if truth is None or truth.box is None else list(truth.box),
+            tracked_box_px=None if track is None else g.box_to_frame(track).tolist(),
+            detection_boxes_px=[g.box_to_frame(b).tolist() for b in boxes[keep]],
+            detection_confidences=[float(s) for s in scores[keep]])
+
+    def close(self) -> None:
+        for part in (self.link, self.frames, self.truth):
+            part.close()
+        self._trainee_exec.shutdown(wait=True)
+        self._tracker_exec.shutdown(wait=True)
+
+
+@dataclass(frozen=True)
+class ScoringViews:
+    """The scene's disk views the daemon scores its trainee on (SITL's ``sim/views``)."""
+
+    scene_seed: int
+    disk: object
+    rgb: np.ndarray
+    """uint8 [V, N, N, 3], views in ``flight.geometry.all_grid_points`` order."""
+    boxes: np.ndarray
+    """float32 [V, 4], NaN where the subject is not visible."""
+
+    @property
+    def n_views(self) -> int:
+        return len(self.rgb)
+
+    @property
+    def size(self) -> int:
+        return int(self.rgb.shape[1])
+
+
+def query_views(session, keys: VehicleKeys, timeout_s: float = VIEWS_TIMEOUT_S) -> ScoringViews:
+    """Ask the SITL for the scene's disk views (blocking; run it off the loop)."""
+    from flight.geometry import DEFAULT_DISK
+    from hil.link.views import decode_views
+
+    deadline = time.monotonic() + timeout_s
+    last_error = "no reply"
+    while time.monotonic() < deadline:
+        for reply in session.get(keys.sim_views, timeout=min(5.0, max(0.5, deadline - time.monotonic()))):
+            if reply.ok is None:
+                last_error = f"error reply: {bytes(reply.err.payload.to_bytes())[:200]!r}"
+                continue
+            views = decode_views(bytes(reply.ok.payload.to_bytes()))
+            n_o, n_a = views.rgb.shape[:2]
+            if (n_o, n_a) != (DEFAULT_DISK.n_orbits, DEFAULT_DISK.n_angles):
+                raise ValueError(f"sim/views holds a {n_o}×{n_a} disk, the daemon flies "
+                                 f"{DEFAULT_DISK.n_orbits}×{DEFAULT_DISK.n_angles}")
+            return ScoringViews(views.scene_seed, DEFAULT_DISK, views.rgb.reshape((-1,) + views.rgb.shape[2:]),
+                                views.box.reshape(-1, 4).astype(np.float32))
+        time.sleep(0.2)
+    raise TimeoutError(f"no answer on {keys.sim_views} within {timeout_s:g} s ({last_error}): is "
+                       "`curiosity sitl --scene-seed S` running and reachable over Zenoh?")
+
+
+def mission_log_path(cfg: DaemonConfig) -> Path:
+    if cfg.log_path is not None:
+        return Path(cfg.log_path)
+    return Path(cfg.log_dir) / time.strftime("mission-%Y%m%d-%H%M%S.mcap")
+
+
+async def fly(cfg: DaemonConfig) -> MissionResult:
+    """Fly one mission with ``cfg`` (see the module docstring); returns what happened."""
+    from flight.vehicle import Vehicle, VehicleConfig
+    from logs.writer import MissionLog, installed_versions
+
+    keys = VehicleKeys(cfg.vehicle)
+    path = mission_log_path(cfg)
+    with open_session(listen=cfg.listen, connect=cfg.connect) as session:
+        views = await asyncio.get_running_loop().run_in_executor(None, query_views, session, keys)
+        metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
+                    "versions": installed_versions("curiosity", "torch", "mavsdk", "eclipse-zenoh", "mcap")}
+        with MissionLog(path, metadata=metadata) as mlog:
+            daemon = Daemon(cfg, session, mlog, views)
+            vehicle = Vehicle(VehicleConfig(url=cfg.url, cruise_speed_mps=cfg.s_a_mps, disk=views.disk))
+            try:
+                return await daemon.run(vehicle)
+            finally:
+                await vehicle.close()
+                daemon.close()
