@@ -19,6 +19,7 @@ BENCHES = {
     "trainee": "perception.bench",
     "env": "policy.bench",
     "sitl": "flight.sitl.bench",
+    "daemon": "hil.mission.bench",
 }
 
 

@@ -1,27 +1,50 @@
-"""``curiosity demo``: the project's main job (for now: one rendered scene and its contact sheet).
-
-Until the SITL mission exists, the demo renders the demo scene (``perception.world.seeds.DEMO_SEED``,
-outside every training and evaluation split) from all 180 disk points and writes
-``out/demo/{views.npz, scene.json, contact_sheet.png}``, printing the contact sheet's path.
-"""
+"""``curiosity demo``: the project's main job, one whole SITL learning mission (hil.demo)."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+from hil.cli import UsageError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
-        "demo", help="the demo: render the demo scene and write its contact sheet to out/demo/",
-        description="Render the demo scene (seed DEMO_SEED = 500000) from every disk view and write its "
-        "views, parameters and contact sheet to --out (default out/demo).")
+        "demo", help="fly one whole SITL mission: vehicle + camera, automatic operator, daemon; print its summary",
+        description="Start the SITL vehicle and camera (curiosity sitl --scene-seed), the automatic operator "
+        "(curiosity operator --auto) and the flight daemon (curiosity fly) as processes on loopback (Zenoh "
+        "peer mode, multicast scouting off, no router); fly one mission (take-off, the policy over the disk "
+        "asking the operator for boxes, return and landing); stop every process; print the mission's "
+        "summary and 'log: PATH'. Writes the MCAP log (open it in Foxglove with logs/foxglove_layout.json), "
+        "ap.png, frame.png and each process's output to --out.")
+    parser.add_argument("--seconds", type=float, default=300.0, metavar="S",
+                        help="mission time in vehicle seconds (default 300, the paper's battery)")
+    parser.add_argument("--speed", type=float, default=3.0, metavar="K",
+                        help="SITL speed factor (default 3: a 300-s mission in under 6 minutes of wall time)")
+    parser.add_argument("--platform", default="A", choices=("A", "B", "native"),
+                        help="platform profile of the daemon (default A)")
+    parser.add_argument("--policy", default="heuristic", metavar="heuristic|random|PATH",
+                        help="the daemon's policy (default heuristic)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.cli.world import render_to
-    from perception.world.seeds import DEMO_SEED
-    paths = render_to(DEMO_SEED, args.out, size=84)
-    print(f"contact sheet: {paths['contact_sheet.png']}")
+    from hil.demo import DemoConfig, run_demo
+
+    try:
+        cfg = DemoConfig(seconds=args.seconds, speed=args.speed, platform=args.platform, policy=args.policy,
+                         out_dir=args.out)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    result = run_demo(cfg)
+    if result.leftover:
+        print(f"curiosity demo: processes still running after the stop: {', '.join(result.leftover)}", file=sys.stderr)
+        return 1
+    if result.returncode != 0:
+        print(f"curiosity demo: the daemon failed (exit {result.returncode}); see {cfg.out_dir}/daemon.log",
+              file=sys.stderr)
+        return result.returncode or 1
+    for name, path in result.pictures.items():
+        print(f"{name}: {path}")
     return 0

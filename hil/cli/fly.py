@@ -36,6 +36,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--log", default=None, metavar="FILE.mcap", help="write the log here (default out/missions/mission-*.mcap)")
+    p.add_argument("--stats", default=None, metavar="FILE.json",
+                   help="write the daemon's own figures (decision latency, annotation round trips, CPU, RSS) here")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object as the last line")
     p.set_defaults(func=run)
 
@@ -60,17 +62,31 @@ def run(args: argparse.Namespace) -> int:
     from hil.mission.daemon import fly
     from logs.summary import format_text, summarize_file
 
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(cfg.seconds, 1), unit="s", desc="mission", file=sys.stderr,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s [{elapsed}<{remaining}] {postfix}")
+
+    def on_step(rec) -> None:
+        bar.n = round(min(rec.t_elapsed_s, cfg.seconds), 1)
+        bar.set_postfix_str(f"step {rec.index} {rec.kind:<5} AP {rec.ap:.3f} clicks {rec.clicks}", refresh=True)
+
     async def main():
         task = asyncio.current_task()
         loop = asyncio.get_running_loop()
         loop.add_signal_handler(signal.SIGTERM, task.cancel)
-        return await fly(cfg)
+        return await fly(cfg, on_step=on_step)
 
     try:
         result = asyncio.run(main())
     except asyncio.CancelledError:
         print("curiosity fly: stopped by SIGTERM", file=sys.stderr)
         return 143
+    finally:
+        bar.close()
+    if args.stats:
+        from pathlib import Path
+        Path(args.stats).write_text(json.dumps(result.stats()))
     summary = summarize_file(result.log_path)
     print(format_text(summary, result.log_path))
     print(f"log: {result.log_path}")

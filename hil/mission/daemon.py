@@ -76,14 +76,47 @@ class MissionResult:
     requests_sent: int = 0
     decision_ms: list[float] = field(default_factory=list)
     """Wall ms from the decision's frame arriving to its command starting, per step."""
+    annotation_round_trip_s: list[float] = field(default_factory=list)
+    """Wall seconds from publishing a request to its answer, per answered request."""
+    log_write_s: float = 0.0
+    """Wall seconds spent in the MCAP writer's calls."""
     cpu_s: float = 0.0
     wall_s: float = 0.0
+    peak_rss_mb: float = 0.0
+
+    def stats(self) -> dict:
+        """The figures ``curiosity bench daemon`` reads (``curiosity fly --stats FILE``)."""
+        return {"log_path": str(self.log_path), "steps": len(self.steps), "p0": self.p0, "ap": self.ap,
+                "clicks": self.clicks, "won": self.won, "frames_received": self.frames_received,
+                "frames_dropped": self.frames_dropped, "rejections": self.rejections,
+                "requests_sent": self.requests_sent, "decision_ms": self.decision_ms,
+                "annotation_round_trip_s": self.annotation_round_trip_s, "log_write_s": self.log_write_s,
+                "cpu_s": self.cpu_s, "wall_s": self.wall_s, "peak_rss_mb": self.peak_rss_mb}
+
+
+class TimedLog:
+    """The mission log, with the wall time of every call added up (``MissionResult.log_write_s``)."""
+
+    def __init__(self, mlog, result: "MissionResult"):
+        self._mlog, self._result = mlog, result
+        self.path = mlog.path
+
+    def __getattr__(self, name):
+        method = getattr(self._mlog, name)
+
+        def timed(*args, **kw):
+            t0 = time.perf_counter()
+            try:
+                return method(*args, **kw)
+            finally:
+                self._result.log_write_s += time.perf_counter() - t0
+        return timed
 
 
 class Daemon:
     """One mission; :meth:`run` does it all. Construct inside a running loop."""
 
-    def __init__(self, cfg: DaemonConfig, session, mission_log, scene_views):
+    def __init__(self, cfg: DaemonConfig, session, mission_log, scene_views, on_step=None):
         from perception.trainee import Trainee, TraineeConfig
         from policy.baselines import make_policy
         from policy.reward import RewardConfig
@@ -91,7 +124,8 @@ class Daemon:
         self.cfg = cfg
         self.keys = VehicleKeys(cfg.vehicle)
         self.session = session
-        self.mlog = mission_log
+        self.result = MissionResult(Path(mission_log.path))
+        self.mlog = TimedLog(mission_log, self.result)
         self.loop = asyncio.get_running_loop()
         self.views = scene_views
         self.profile = PLATFORMS[cfg.profile_name]
@@ -102,7 +136,6 @@ class Daemon:
         self.policy = make_policy(cfg.policy, seed=cfg.seed, platform=cfg.profile_name)
         self.stepper = MissionStepper(self.views.disk, self.timing, RewardConfig(), self.trainee, self.policy)
         self.rate = ClockRate()
-        self.result = MissionResult(Path(mission_log.path))
         self.frames = FrameFeed(session, self.keys.camera_frame, on_frame=self._log_frame)
         self.truth = TruthFeed(session, self.keys.sim_truth)
         self.link = OperatorLink(session, cfg.vehicle, on_reject=self._log_rejection,
@@ -111,6 +144,7 @@ class Daemon:
         self.vehicle = None
         self._cache = None
         self._t_frame_wall: dict[int, float] = {}
+        self._on_step = on_step
 
     # -- compute off the loop ------------------------------------------------------------------
     async def _trainee(self, fn, *args, **kw):
@@ -201,6 +235,8 @@ class Daemon:
                 res.wall_s = time.perf_counter() - t_wall0
                 res.cpu_s = time.process_time() - cpu0
                 res.frames_received, res.frames_dropped = self.frames.received, self.frames.dropped
+                import resource
+                res.peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         return res
 
     async def _steps(self) -> None:
@@ -213,6 +249,8 @@ class Daemon:
             last_seq = frame.seq
             rec = await self._step(frame)
             res.steps.append(rec)
+            if self._on_step is not None:
+                self._on_step(rec)
             res.ap, res.clicks = rec.ap, rec.clicks
             if cfg.end_on_win and rec.reward.get("win"):
                 res.won = True
@@ -309,6 +347,8 @@ class Daemon:
         if result.request_id is not None:
             self.mlog.annotation_request(sent_ns, request_id=rid, deadline_ns=sent_ns + _ns(cfg.request_deadline_s),
                                          frame_t_ns=_ns(frame.stamp_s), operators=sorted(self.link.operators_online()))
+        if result.answered:
+            self.result.annotation_round_trip_s.append(result.elapsed_s)
         if result.outcome is Outcome.BOX:
             self.mlog.annotation_reply(self._now_ns(), request_id=rid, operator=result.operator or "unknown",
                                        status="accepted", box_px=list(result.box))
@@ -397,8 +437,9 @@ def mission_log_path(cfg: DaemonConfig) -> Path:
     return Path(cfg.log_dir) / time.strftime("mission-%Y%m%d-%H%M%S.mcap")
 
 
-async def fly(cfg: DaemonConfig) -> MissionResult:
-    """Fly one mission with ``cfg`` (see the module docstring); returns what happened."""
+async def fly(cfg: DaemonConfig, on_step=None) -> MissionResult:
+    """Fly one mission with ``cfg`` (see the module docstring); returns what happened.
+    ``on_step(record)`` is called after each step (the CLI's progress bar)."""
     from flight.vehicle import Vehicle, VehicleConfig
     from logs.writer import MissionLog, installed_versions
 
@@ -409,7 +450,7 @@ async def fly(cfg: DaemonConfig) -> MissionResult:
         metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
                     "versions": installed_versions("curiosity", "torch", "mavsdk", "eclipse-zenoh", "mcap")}
         with MissionLog(path, metadata=metadata) as mlog:
-            daemon = Daemon(cfg, session, mlog, views)
+            daemon = Daemon(cfg, session, mlog, views, on_step=on_step)
             vehicle = Vehicle(VehicleConfig(url=cfg.url, cruise_speed_mps=cfg.s_a_mps, disk=views.disk))
             try:
                 return await daemon.run(vehicle)
