@@ -77,7 +77,7 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-class _Process:
+class ManagedProcess:
     """One ``curiosity`` subcommand in its own process group, output to a file."""
 
     def __init__(self, name: str, args: list[str], out_dir: Path, ready: str | None = None,
@@ -141,6 +141,27 @@ class _Process:
         return True
 
 
+def start_sitl(out: Path, speed: float, scene_seed: int, mavsdk_port: int, endpoint: str) -> ManagedProcess:
+    """``curiosity sitl`` with the camera over ``scene_seed``, listening on Zenoh ``endpoint``."""
+    return ManagedProcess("sitl", ["sitl", "--speed", f"{speed:g}", "--port", str(mavsdk_port), "--local-port", "0",
+                                   "--scene-seed", str(scene_seed), "--zenoh-listen", endpoint,
+                                   "--status-every", "0"], out, ready="zenoh")
+
+
+def start_operator(out: Path, speed: float, click_s: float, connect: list[str], name: str = "auto") -> ManagedProcess:
+    """``curiosity operator --auto`` connected to ``connect``."""
+    args = ["operator", "--auto", "--name", name, "--speed", f"{speed:g}", "--click-s", f"{click_s:g}",
+            "--status-every", "0"]
+    for endpoint in connect:
+        args += ["--connect", endpoint]
+    return ManagedProcess(f"operator-{name}", args, out, ready="online")
+
+
+def start_daemon(out: Path, fly_args: list[str], echo: bool = False) -> ManagedProcess:
+    """``curiosity fly`` with ``fly_args`` (its stderr to the terminal when ``echo``)."""
+    return ManagedProcess("daemon", ["fly", *fly_args], out, stderr_to_terminal=echo)
+
+
 def run_demo(cfg: DemoConfig, echo: bool = True, stats_path: Path | None = None) -> DemoResult:
     """Start the three processes, fly one mission, stop everything (module docstring)."""
     from hil.link.session import free_endpoint
@@ -150,20 +171,14 @@ def run_demo(cfg: DemoConfig, echo: bool = True, stats_path: Path | None = None)
     log_path = out / time.strftime("mission-%Y%m%d-%H%M%S.mcap")
     mavsdk_port = _free_udp_port()
     sitl_ep, daemon_ep = free_endpoint(), free_endpoint()
-    procs: list[_Process] = []
+    procs: list[ManagedProcess] = []
     try:
-        sitl = _Process("sitl", ["sitl", "--speed", f"{cfg.speed:g}", "--port", str(mavsdk_port), "--local-port", "0",
-                                 "--scene-seed", str(cfg.scene_seed), "--zenoh-listen", sitl_ep,
-                                 "--status-every", "0"], out, ready="zenoh")
-        procs.append(sitl)
-        procs.append(_Process("operator", ["operator", "--auto", "--speed", f"{cfg.speed:g}", "--click-s",
-                                           f"{cfg.click_s:g}", "--connect", daemon_ep, "--connect", sitl_ep,
-                                           "--status-every", "0"], out))
-        daemon = _Process("daemon", ["fly", "--url", f"udpin://0.0.0.0:{mavsdk_port}", "--listen", daemon_ep,
-                                     "--connect", sitl_ep, "--seconds", f"{cfg.seconds:g}", "--platform",
-                                     cfg.platform, "--policy", cfg.policy, "--log", str(log_path)]
-                          + (["--stats", str(stats_path)] if stats_path is not None else []), out,
-                          stderr_to_terminal=echo)
+        procs.append(start_sitl(out, cfg.speed, cfg.scene_seed, mavsdk_port, sitl_ep))
+        procs.append(start_operator(out, cfg.speed, cfg.click_s, [daemon_ep, sitl_ep]))
+        daemon = start_daemon(out, ["--url", f"udpin://0.0.0.0:{mavsdk_port}", "--listen", daemon_ep,
+                                    "--connect", sitl_ep, "--seconds", f"{cfg.seconds:g}", "--platform", cfg.platform,
+                                    "--policy", cfg.policy, "--log", str(log_path)]
+                              + (["--stats", str(stats_path)] if stats_path is not None else []), echo)
         procs.append(daemon)
         daemon.pump(echo)
         returncode = daemon.proc.wait()

@@ -1,0 +1,146 @@
+"""A whole SITL mission, every part real and in its own process: ``curiosity sitl`` (vehicle and
+camera), ``curiosity fly`` (the daemon) and ``curiosity operator --auto``, over MAVLink/UDP and
+Zenoh on loopback (peer mode, multicast scouting off). The test itself joins Zenoh as a fourth
+peer, first as a silent listener, then as a misbehaving operator.
+
+The mission runs in three phases, told apart by what the daemon has logged so far:
+
+1. no operator online: the daemon must send no request (its requests become stays);
+2. a bad operator ("chaos") comes online, sends a malformed reply and a reply to an unknown
+   request, lets the first real request time out, answers it late, and leaves;
+3. the automatic operator comes online and answers every request from then on.
+"""
+import json
+import math
+import threading
+import time
+
+import pytest
+import zenoh
+
+from hil.demo import ManagedProcess, _free_udp_port, start_daemon, start_operator, start_sitl
+from hil.link.keys import VehicleKeys
+from hil.link.payloads import AnnotationReply, decode_request, encode_reply
+from hil.link.session import free_endpoint, open_session
+from logs.reader import read_log
+from logs.summary import summarize_file
+from perception.world.seeds import DEMO_SEED
+
+SPEED = 3.0
+SECONDS = 75.0
+DEADLINE_S = 2.0
+KEYS = VehicleKeys("sitl")
+
+
+class Chaos:
+    """The test's Zenoh peer: records requests; as operator "chaos", misbehaves once."""
+
+    def __init__(self, session):
+        self.session = session
+        self.requests = []          # (wall time, AnnotationRequest)
+        self.token = None
+        self.replier = session.declare_publisher(KEYS.annotation_reply)
+        self.late_sent = threading.Event()
+        self._sub = session.declare_subscriber(KEYS.annotation_request, self._on_request)
+
+    def _on_request(self, sample):
+        req = decode_request(bytes(sample.payload.to_bytes()))
+        self.requests.append((time.monotonic(), req))
+        if self.token is not None and not self.late_sent.is_set() and len(self.requests) == 1 + self.silent_count:
+            threading.Thread(target=self._misbehave, args=(req,), daemon=True).start()
+
+    def go_online(self):
+        self.silent_count = len(self.requests)
+        self.token = self.session.liveliness().declare_token(KEYS.operator("chaos"))
+
+    def _misbehave(self, req):
+        self.replier.put(b"{not json")
+        self.replier.put(encode_reply(AnnotationReply("f" * 32, "chaos", None)))
+        time.sleep(req.budget_s + 1.0)           # past the deadline
+        self.replier.put(encode_reply(AnnotationReply(req.request_id, "chaos", None)))
+        self.late_sent.set()
+
+    def go_offline(self):
+        self.token.undeclare()
+        self.token = None
+
+
+def steps_logged(path):
+    try:
+        return read_log(path).messages.get("/policy/step", [])
+    except Exception:
+        return []
+
+
+def wait_for(predicate, timeout_s, what):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.25)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.mark.slow
+def test_a_whole_mission(tmp_path):
+    log_path, stats_path = tmp_path / "mission.mcap", tmp_path / "stats.json"
+    (tmp_path / "daemon.toml").write_text(
+        f"[mission]\nseconds = {SECONDS}\noperator_wait_s = 0\nrequest_deadline_s = {DEADLINE_S}\n")
+    port, sitl_ep, daemon_ep = _free_udp_port(), free_endpoint(), free_endpoint()
+    procs: list[ManagedProcess] = []
+    try:
+        procs.append(start_sitl(tmp_path, SPEED, DEMO_SEED, port, sitl_ep))
+        with open_session(connect=[daemon_ep, sitl_ep]) as session:
+            chaos = Chaos(session)
+            daemon = start_daemon(tmp_path, ["--config", str(tmp_path / "daemon.toml"), "--url",
+                                             f"udpin://0.0.0.0:{port}", "--listen", daemon_ep, "--connect", sitl_ep,
+                                             "--log", str(log_path), "--stats", str(stats_path)])
+            procs.append(daemon)
+            pump = threading.Thread(target=daemon.pump, args=(False,), daemon=True)
+            pump.start()
+            # phase 1: no operator
+            wait_for(lambda: len(steps_logged(log_path)) >= 6, 120, "six steps without an operator")
+            assert chaos.requests == [], "a request was sent with no operator online"
+            skipped = [m for _, m in read_log(log_path, topics=("/log",)).messages["/log"]
+                       if "no operator online" in m["message"]]
+            assert skipped, "the policy never asked while nobody was online"
+            # phase 2: a bad operator
+            chaos.go_online()
+            assert chaos.late_sent.wait(60), "no request reached the chaos operator"
+            chaos.go_offline()
+            # phase 3: the automatic operator
+            procs.append(start_operator(tmp_path, SPEED, 0.9, [daemon_ep, sitl_ep]))
+            auto_from = time.monotonic()       # it has printed that it is online
+            pump.join(timeout=300)
+            assert daemon.proc.wait(timeout=30) == 0, (tmp_path / "daemon.log").read_text()[-3000:]
+    finally:
+        for p in reversed(procs):
+            p.stop()
+    assert not [p.name for p in procs if p.alive()], "a process outlived the mission"
+
+    stats = json.loads(stats_path.read_text())
+    log = read_log(log_path, topics=("/policy/step", "/annotation/request", "/annotation/reply"))
+    steps = [m for _, m in log.messages["/policy/step"]]
+    summary = summarize_file(log_path)
+    # the log and the daemon agree
+    assert summary.complete and summary.steps == stats["steps"] == len(steps)
+    assert summary.clicks == stats["clicks"] and summary.ap_end == pytest.approx(stats["ap"])
+    assert summary.duration_s >= SECONDS or stats["won"]
+    # it flew over the disk and learnt
+    assert len({(s["grid"]["orbit"], s["grid"]["angle"]) for s in steps}) >= 4
+    assert summary.ap_end > summary.ap_start, (summary.ap_start, summary.ap_end)
+    # every channel of DESIGN §5 holds messages
+    assert all(n > 0 for n in summary.channels.values()), summary.channels
+    # the bad replies were rejected, the mission went on, and the auto operator answered the rest
+    replies = [m for _, m in log.messages["/annotation/reply"]]
+    reasons = " | ".join(r["reason"] or "" for r in replies if r["status"] == "rejected")
+    for what in ("malformed", "unknown request", "expired"):
+        assert what in reasons, reasons
+    requests = [m for _, m in log.messages["/annotation/request"]]
+    late = [t for t, r in chaos.requests if t >= auto_from + 1.0]
+    assert late, "no request after the automatic operator came online"
+    answered = {r["request_id"] for r in replies if r["status"] == "accepted"}
+    for t, req in chaos.requests:
+        if t >= auto_from + 1.0:
+            assert req.request_id in answered, "a request after the operator came online went unanswered"
+    assert len(requests) == len(chaos.requests)
