@@ -52,6 +52,8 @@ class DemoConfig:
     """Where the log, the pictures and the processes' output go."""
     click_s: float = 0.9
     """The automatic operator's click time, vehicle seconds (paper: 0.9 s)."""
+    end_on_win: bool = True
+    """End the mission once AP wins (False: fly the whole ``seconds``)."""
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.seconds) and self.seconds >= 1.0):
@@ -177,7 +179,8 @@ def run_demo(cfg: DemoConfig, echo: bool = True, stats_path: Path | None = None)
         procs.append(start_operator(out, cfg.speed, cfg.click_s, [daemon_ep, sitl_ep]))
         daemon = start_daemon(out, ["--url", f"udpin://0.0.0.0:{mavsdk_port}", "--listen", daemon_ep,
                                     "--connect", sitl_ep, "--seconds", f"{cfg.seconds:g}", "--platform", cfg.platform,
-                                    "--policy", cfg.policy, "--log", str(log_path)]
+                                    "--policy", cfg.policy, "--log", str(log_path),
+                                    "--end-on-win" if cfg.end_on_win else "--no-end-on-win"]
                               + (["--stats", str(stats_path)] if stats_path is not None else []), echo)
         procs.append(daemon)
         daemon.pump(echo)

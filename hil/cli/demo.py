@@ -25,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         help="platform profile of the daemon (default A)")
     parser.add_argument("--policy", default="heuristic", metavar="heuristic|random|PATH",
                         help="the daemon's policy (default heuristic)")
+    parser.add_argument("--full-time", action="store_true",
+                        help="fly the whole mission time even after AP wins (default: end on the win)")
     parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder (default out/demo)")
     parser.set_defaults(func=run)
 
@@ -34,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         cfg = DemoConfig(seconds=args.seconds, speed=args.speed, platform=args.platform, policy=args.policy,
-                         out_dir=args.out)
+                         out_dir=args.out, end_on_win=not args.full_time)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     result = run_demo(cfg)

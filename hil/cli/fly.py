@@ -29,6 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="platform profile: A (2.5 m/s, rounds padded to 0.305 s), B (10 m/s, 2.5 s), native (A's "
                    "speed, no padding); default A")
     p.add_argument("--seconds", type=float, default=None, metavar="S", help="mission time in vehicle seconds (default 300)")
+    p.add_argument("--end-on-win", default=None, action=argparse.BooleanOptionalAction,
+                   help="end the mission once AP wins (SITL; default yes); --no-end-on-win flies the whole time")
     p.add_argument("--url", default=None, help="MAVSDK URL of the autopilot (default udpin://0.0.0.0:14540)")
     p.add_argument("--vehicle", default=None, metavar="NAME", help="vehicle name in the Zenoh keys (default sitl)")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
@@ -46,7 +48,7 @@ def build_config(args: argparse.Namespace):
     from hil.mission.config import ConfigError, load_config
 
     overrides = {"policy": args.policy, "platform": args.platform, "seconds": args.seconds, "url": args.url,
-                 "vehicle": args.vehicle, "log_path": args.log,
+                 "vehicle": args.vehicle, "log_path": args.log, "end_on_win": args.end_on_win,
                  "listen": tuple(args.listen) if args.listen else None,
                  "connect": tuple(args.connect) if args.connect else None}
     if args.connect and not args.listen:

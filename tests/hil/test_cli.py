@@ -33,3 +33,19 @@ def test_help_lists_the_subcommands():
 def test_bad_arguments_exit_2_naming_the_problem(argv, message, capsys):
     assert run(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_fly_refuses_a_bad_config_before_connecting(tmp_path, capsys):
+    bad = tmp_path / "daemon.toml"
+    bad.write_text("[mission]\nplatform = 'C'\n")
+    assert run(["fly", "--config", str(bad), "--url", "udpin://0.0.0.0:1"]) == 2
+    err = capsys.readouterr().err
+    assert "mission.platform" in err and "A, B, native" in err
+    bad.write_text("[mission]\nsecondz = 3\n")
+    assert run(["fly", "--config", str(bad)]) == 2
+    assert "unknown key mission.secondz" in capsys.readouterr().err
+
+
+def test_demo_refuses_bad_options(capsys):
+    assert run(["demo", "--speed", "100"]) == 2
+    assert "--speed must be in" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``curiosity world render``, ``curiosity demo``, ``curiosity bench world`` and the file round trip."""
+"""``curiosity world render``, ``curiosity bench world`` and the file round trip."""
 import json
 import os
 import subprocess
@@ -89,14 +89,13 @@ def test_load_views_refuses_damaged_files(tmp_path):
         load_views(out)
 
 
-def test_demo_and_help_run_as_commands(tmp_path):
+def test_render_and_help_run_as_commands(tmp_path):
     env = {**os.environ, "MUJOCO_GL": "egl"}
     exe = [str(Path(sys.executable).parent / "curiosity")]
-    r = subprocess.run(exe + ["demo", "--out", str(tmp_path / "demo")], capture_output=True, text=True, env=env,
-                       timeout=120)
+    r = subprocess.run(exe + ["world", "render", "--seed", "500000", "--out", str(tmp_path / "demo")],
+                       capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "demo" / "contact_sheet.png").exists()
-    assert "contact sheet: " in r.stdout
     r = subprocess.run(exe + ["world", "render", "--help"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "--seed" in r.stdout and "atomically" in r.stdout
 

@@ -1,0 +1,37 @@
+"""``curiosity demo`` as a user runs it (a short mission): the summary, ``log: PATH``, the pictures,
+a log another MCAP reader opens, and no process left behind."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from logs.schemas import CHANNELS
+
+
+@pytest.mark.slow
+def test_the_demo_flies_a_mission_and_cleans_up(tmp_path):
+    exe = str(Path(sys.executable).parent / "curiosity")
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    out = tmp_path / "demo"
+    r = subprocess.run([exe, "demo", "--seconds", "20", "--speed", "4", "--out", str(out)], capture_output=True,
+                       text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
+    lines = r.stdout.splitlines()
+    log_lines = [ln for ln in lines if ln.startswith("log: ")]
+    assert len(log_lines) == 1 and "steps" in r.stdout and "measured/model" in r.stdout
+    log_path = Path(log_lines[0][5:])
+    assert log_path.is_file() and (out / "ap.png").stat().st_size > 0 and (out / "frame.png").stat().st_size > 0
+    with open(log_path, "rb") as f:           # the mcap library's seeking reader, not ours
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
+        metadata = {m.name for m in reader.iter_metadata()}
+    assert topics == {spec.topic for spec in CHANNELS.values()}
+    assert counts["/policy/step"] > 0 and counts["/camera/image"] > counts["/policy/step"]
+    assert {"config", "seeds", "versions"} <= metadata
+    leftover = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+    assert leftover == [], f"processes still running: {leftover}"
