@@ -1,23 +1,41 @@
-"""``curiosity sitl``: run the simulated vehicle (JSBSim F450 + PX4-like autopilot) on MAVLink/UDP."""
+"""``curiosity sitl``: the simulated vehicle (JSBSim F450 + PX4-like autopilot) on MAVLink/UDP and,
+with ``--scene-seed``, its camera over that scene on Zenoh (``hil.sim.harness``)."""
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import threading
 import time
 
 from hil.cli import UsageError
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived: stop cleanly, as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)     # one is enough: let the clean-up run
+    raise _Terminated()
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "sitl",
-        help="run the SITL vehicle, a PX4-like autopilot that MAVSDK clients fly over MAVLink/UDP",
+        help="run the SITL vehicle (MAVLink/UDP) and, with --scene-seed, its camera (Zenoh)",
         description="Run the software-in-the-loop vehicle: JSBSim's F450 quadcopter under a PX4-like "
         "autopilot speaking MAVLink 2 over UDP. Like PX4's SITL it sends to the companion port "
-        "(127.0.0.1:14540) where MAVSDK listens with udpin://0.0.0.0:14540. Prints a status line "
-        "every few seconds; Ctrl-C stops it. Today a MAVSDK client (flight.vehicle.Vehicle) or a ground "
-        "station (MAVProxy, QGroundControl) flies it; the flight daemon and the simulated camera are not built yet.",
+        "(127.0.0.1:14540) where MAVSDK listens with udpin://0.0.0.0:14540. With --scene-seed it also "
+        "plays the camera: an ideal gimbal at the vehicle's position looking at the aim point of the scene "
+        "generate_scene(S), whose aim point lies r_max due south of home (home is the outer orbit's "
+        "alpha = 0, the paper's start). Frames (JPEG + stamp + pose) go to curiosity/VEHICLE/camera/frame "
+        "and the subject's box to curiosity/VEHICLE/sim/truth, on the vehicle's clock; a query on "
+        "curiosity/VEHICLE/sim/views answers with the scene's 180 disk views. The first line printed names "
+        "the UDP port; with a scene a second names the Zenoh endpoint it listens on. Prints a status line "
+        "every few seconds; Ctrl-C or SIGTERM stops it. A MAVSDK client (curiosity fly, flight.vehicle.Vehicle) "
+        "or a ground station (MAVProxy, QGroundControl) flies it.",
     )
     p.add_argument("--speed", type=float, default=1.0, metavar="K",
                    help="speed factor: K sim seconds per wall second (default 1 = real time; PX4's tests use 20)")
@@ -35,19 +53,36 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="stop after S sim seconds (default: run until Ctrl-C)")
     p.add_argument("--status-every", type=float, default=5.0, metavar="S",
                    help="wall seconds between status lines (default 5; 0 = none)")
+    cam = p.add_argument_group("camera (with --scene-seed)")
+    cam.add_argument("--scene-seed", type=int, default=None, metavar="S",
+                     help="render the camera over scene S (without it: the vehicle only, no Zenoh)")
+    cam.add_argument("--camera-size", default=None, metavar="WxH",
+                     help="frame size (default 748x420: the height is 5 x 84, so the trainee's view is exact)")
+    cam.add_argument("--camera-hz", type=float, default=None, metavar="HZ",
+                     help="frames per sim second (default 10; at most 8 per wall second)")
+    cam.add_argument("--vehicle", default="sitl", metavar="NAME",
+                     help="vehicle name in the Zenoh keys curiosity/NAME/... (default sitl)")
+    cam.add_argument("--disk-origin", default=None, metavar="LAT,LON,ALT",
+                     help="the scene's aim point (default r_max due south of home, at the home altitude)")
+    zen = cam.add_mutually_exclusive_group()
+    zen.add_argument("--zenoh-listen", default=None, metavar="EP",
+                     help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448")
+    zen.add_argument("--zenoh-connect", default=None, metavar="EP",
+                     help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where curiosity fly "
+                     "listens); it also listens on a free loopback port, printed")
     p.set_defaults(func=run)
 
 
-def parse_home(text: str) -> tuple[float, float, float]:
+def parse_home(text: str, option: str = "--home") -> tuple[float, float, float]:
     parts = text.split(",")
     if len(parts) != 3:
-        raise UsageError(f"--home must be LAT,LON,ALT (three numbers), got {text!r}")
+        raise UsageError(f"{option} must be LAT,LON,ALT (three numbers), got {text!r}")
     try:
         lat, lon, alt = (float(x) for x in parts)
     except ValueError:
-        raise UsageError(f"--home must be LAT,LON,ALT (three numbers), got {text!r}") from None
+        raise UsageError(f"{option} must be LAT,LON,ALT (three numbers), got {text!r}") from None
     if not (-89.0 <= lat <= 89.0 and -180.0 <= lon <= 180.0 and math.isfinite(alt)):
-        raise UsageError(f"--home {text!r}: latitude must be in [-89, 89], longitude in [-180, 180]")
+        raise UsageError(f"{option} {text!r}: latitude must be in [-89, 89], longitude in [-180, 180]")
     return lat, lon, alt
 
 
@@ -83,11 +118,67 @@ def build_config(args: argparse.Namespace):
         raise UsageError(str(exc)) from None
 
 
+_CAMERA_OPTIONS = ("camera_size", "camera_hz", "disk_origin", "zenoh_listen", "zenoh_connect")
+
+
+def build_harness_config(args: argparse.Namespace):
+    """The camera's config from the options, every value checked; None without ``--scene-seed``."""
+    from hil.link.keys import KeyNameError, check_name
+    from hil.link.session import DEFAULT_ENDPOINT, check_endpoint, free_endpoint
+    from hil.sim.camera import CameraConfig
+    from hil.sim.harness import HarnessConfig
+
+    if args.scene_seed is None:
+        given = [f"--{name.replace('_', '-')}" for name in _CAMERA_OPTIONS if getattr(args, name) is not None]
+        if given:
+            raise UsageError(f"{given[0]} needs --scene-seed (the camera's scene)")
+        return None
+    if args.scene_seed < 0:
+        raise UsageError(f"--scene-seed must be a non-negative integer, got {args.scene_seed}")
+    camera = {}
+    if args.camera_size is not None:
+        parts = args.camera_size.lower().split("x")
+        if len(parts) != 2 or not all(p.isdigit() for p in parts):
+            raise UsageError(f"--camera-size must be WIDTHxHEIGHT in pixels, e.g. 748x420, got {args.camera_size!r}")
+        camera["width_px"], camera["height_px"] = int(parts[0]), int(parts[1])
+    if args.camera_hz is not None:
+        camera["rate_hz"] = args.camera_hz
+    try:
+        camera_cfg = CameraConfig(**camera)
+    except ValueError as exc:
+        option = "--camera-hz" if "rate_hz" in str(exc) else "--camera-size"
+        raise UsageError(f"{option}: {exc}") from None
+    if camera_cfg.width_px > 4096 or camera_cfg.height_px > 1024:
+        raise UsageError(f"--camera-size: at most 4096x1024 (the renderer's buffer), got {args.camera_size}")
+    try:
+        check_name(args.vehicle, "--vehicle")
+    except KeyNameError as exc:
+        raise UsageError(str(exc)) from None
+    listen, connect = [], []
+    for option, value, into in (("--zenoh-listen", args.zenoh_listen, listen),
+                                ("--zenoh-connect", args.zenoh_connect, connect)):
+        if value is not None:
+            try:
+                into.append(check_endpoint(value))
+            except ValueError as exc:
+                raise UsageError(f"{option}: {exc}") from None
+    if not listen:
+        # a listener whose port is known, so that peers (tests, the demo) can connect straight here
+        listen.append(free_endpoint())
+        connect = connect or [DEFAULT_ENDPOINT]
+    origin = parse_home(args.disk_origin, "--disk-origin") if args.disk_origin else None
+    return HarnessConfig(scene_seed=args.scene_seed, camera=camera_cfg, vehicle=args.vehicle,
+                         listen=tuple(listen), connect=tuple(connect), disk_origin=origin)
+
+
 def run(args: argparse.Namespace) -> int:
     from flight.sitl.params import ParamError
     from flight.sitl.vehicle_sim import SitlVehicle
 
     cfg = build_config(args)
+    harness_cfg = build_harness_config(args)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration must be positive, got {args.duration}")
     try:
         vehicle = SitlVehicle(cfg)
     except (ParamError, OSError) as exc:
@@ -95,9 +186,34 @@ def run(args: argparse.Namespace) -> int:
     print(f"curiosity sitl: vehicle {cfg.endpoint.system_id} on UDP :{vehicle.endpoint.local_port} -> "
           f"{cfg.endpoint.remote_host}:{cfg.endpoint.remote_port}, speed x{args.speed:g}, "
           f"physics {1.0 / cfg.dynamics.dt_s:.0f} Hz", flush=True)
+    in_main = threading.current_thread() is threading.main_thread()   # signal handlers live there only
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        if harness_cfg is None:
+            _run_vehicle(vehicle, args)
+        else:
+            _run_with_camera(vehicle, harness_cfg, args)
+    except _Terminated:
+        print("curiosity sitl: terminated", file=sys.stderr)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+    return 0
+
+
+def _status(vehicle, harness=None) -> str:
+    s = vehicle.snapshot()
+    line = (f"t={s['t_s']:8.1f}s mode={s['mode']:<8} armed={int(s['armed'])} "
+            f"N={s['north_m']:7.1f} E={s['east_m']:7.1f} up={s['up_m']:6.1f} "
+            f"link={s['link']} speed=x{s['speed']:.1f}")
+    if harness is not None:
+        st = harness.stats
+        line += f" frames={st.frames} skipped={st.skipped} failed={st.failed}"
+    return line
+
+
+def _run_vehicle(vehicle, args: argparse.Namespace) -> None:
     if args.duration is not None:
-        if not (math.isfinite(args.duration) and args.duration > 0):
-            raise UsageError(f"--duration must be positive, got {args.duration}")
         with vehicle:
             from tqdm import tqdm
             with tqdm(total=args.duration, unit="sim s", desc="sitl", file=sys.stderr) as bar:
@@ -105,15 +221,29 @@ def run(args: argparse.Namespace) -> int:
                     vehicle.run(until_s=min(args.duration, vehicle.t_s + 1.0))
                     bar.n = round(vehicle.t_s, 1)
                     bar.refresh()
-        return 0
+        return
     vehicle.start()
     try:
         while True:
             time.sleep(args.status_every if args.status_every > 0 else 3600.0)
             if args.status_every > 0:
-                s = vehicle.snapshot()
-                print(f"t={s['t_s']:8.1f}s mode={s['mode']:<8} armed={int(s['armed'])} "
-                      f"N={s['north_m']:7.1f} E={s['east_m']:7.1f} up={s['up_m']:6.1f} "
-                      f"link={s['link']} speed=x{s['speed']:.1f}", flush=True)
+                print(_status(vehicle), flush=True)
     finally:
         vehicle.stop()
+
+
+def _run_with_camera(vehicle, harness_cfg, args: argparse.Namespace) -> None:
+    from hil.sim.harness import SitlHarness
+
+    harness = SitlHarness(harness_cfg, vehicle)
+    with harness:                      # starts the vehicle; returns once sim/views is answered
+        cam = harness_cfg.camera
+        print(f"curiosity sitl: camera {cam.width_px}x{cam.height_px} at {harness.stats.sim_rate_hz:.3g} Hz sim time "
+              f"over scene {harness_cfg.scene_seed}, zenoh listening on {harness_cfg.listen[0]} "
+              f"({harness.keys.prefix}/camera/frame, sim/truth, sim/views)", flush=True)
+        next_status = time.monotonic() + args.status_every
+        while args.duration is None or vehicle.t_s < args.duration:
+            time.sleep(0.05)
+            if args.status_every > 0 and time.monotonic() >= next_status:
+                next_status += args.status_every
+                print(_status(vehicle, harness), flush=True)

@@ -4,6 +4,7 @@
 |----------------------------------------|----------------------|----------------------------------|
 | ``curiosity/{vehicle}/camera/frame``   | camera (SITL/real)   | binary header + JPEG             |
 | ``curiosity/{vehicle}/sim/truth``      | SITL camera only     | JSON: frame stamp, subject box   |
+| ``curiosity/{vehicle}/sim/views``      | SITL camera only (a queryable) | npz: the scene's disk views and boxes (``hil.link.views``) |
 | ``curiosity/{vehicle}/annotation/request`` | daemon           | JSON header + JPEG               |
 | ``curiosity/{vehicle}/annotation/reply``   | operators        | JSON: request id, box or none    |
 | ``curiosity/{vehicle}/status``         | daemon               | (reserved for the daemon)        |
@@ -56,6 +57,11 @@ class VehicleKeys:
     @property
     def sim_truth(self) -> str:
         return f"{self.prefix}/sim/truth"
+
+    @property
+    def sim_views(self) -> str:
+        """Queried, not published: the SITL camera answers with the scene's disk views."""
+        return f"{self.prefix}/sim/views"
 
     @property
     def annotation_request(self) -> str:

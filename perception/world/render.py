@@ -10,6 +10,18 @@ viewport, one read-back per pass) in three passes per size: RGB; instance ids (M
 segmentation rendering, ``mjRND_SEGMENT | mjRND_IDCOLOR``); and the subject alone, whose pixel
 counts give the visible fraction (see ``perception.world.truth``). No shadows, no multisampling.
 
+``render_camera`` draws one ``width × height`` frame from any pose (``render_pose`` is its square
+case). The camera's frustum is set by its vertical extent only (``frustum_bottom``/``top`` for
+``fov_deg``, as ``_SceneGL.set_camera`` does); MuJoCo widens it to the viewport's aspect, so a
+wider frame sees more to the sides and its centre ``height × height`` square is, ray for ray, the
+square render of the same height (when ``width − height`` is even, so the square starts on a
+whole pixel). Its ``texture_lod_bias`` shifts the ground texture's mipmap level: a frame ``m``
+times taller than a view filters the ground ``log2(m)`` levels finer than the view's render does,
+so the frame's pixels on the view's rays differ from that render (by 0.5–2.6 grey levels on
+average, measured on checker grounds); a bias of ``log2(m)`` filters it as the view's render
+does, and those pixels agree to ~0.05 grey levels. Only the ground is textured this way (the
+objects' palette texels are constant per face).
+
 Not thread-safe: call a renderer from one thread at a time (it makes its context current on
 every call, so that thread may change between calls).
 """
@@ -43,7 +55,8 @@ class RenderConfig:
     max_buffer_px: int = 4096
     """Largest side of the offscreen tile buffer (safe on any OpenGL; views are tiled to fit)."""
     max_pose_size: int = 1024
-    """Largest ``render_pose`` image side (the buffer is made at least this tall and wide)."""
+    """Largest ``render_pose`` image side and ``render_camera`` height; a ``render_camera`` width may
+    reach ``max_buffer_px`` (the buffer grows to the largest frame asked for)."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.min_visible_area_frac < 1.0 or self.min_visible_floor_px < 1:
@@ -138,6 +151,12 @@ class _SceneGL:
                 lut[geom.segid + 1] = geom.objid    # model geom id == instance id (see mjcf)
         return lut
 
+    def set_ground_lod_bias(self, bias: float) -> None:
+        """Add ``bias`` mipmap levels to the ground texture's filtering (0 = OpenGL's choice)."""
+        from OpenGL import GL
+        GL.glBindTexture(GL.GL_TEXTURE_2D, int(self.con.texture[self.model.tex("ground").id]))
+        GL.glTexParameterf(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_LOD_BIAS, float(bias))
+
     def set_camera(self, axes: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
         """Point the abstract scene's (mono) camera along ``(position, forward, up)``."""
         pos, forward, up = axes
@@ -224,23 +243,24 @@ class SceneRenderer:
         self._scene_gl(scene, _disk_buffer(scene.disk, self.sizes, self.config.max_buffer_px)[1])
 
     # -- drawing --
-    def _draw(self, sgl: _SceneGL, poses, size: int, layout: tuple[int, int], groups, segment: bool,
-              sky: bool = False) -> np.ndarray:
-        """Tiles of every camera ``(position, forward, up)`` in ``poses``: uint8 [n, size, size, 3]
-        (RGB) or instance ids uint8 [n, size, size]."""
+    def _draw(self, sgl: _SceneGL, poses, tile_wh: tuple[int, int], layout: tuple[int, int], groups,
+              segment: bool, sky: bool = False) -> np.ndarray:
+        """Tiles ``w × h`` of every camera ``(position, forward, up)`` in ``poses``: uint8
+        [n, h, w, 3] (RGB) or instance ids uint8 [n, h, w]."""
         lut = sgl.prepare(groups, segment, sky)
+        w, h = tile_wh
         cols, rows = layout
         per_pass = cols * rows
-        out = np.empty((len(poses), size, size) + (() if segment else (3,)), np.uint8)
-        buf = np.empty((rows * size, cols * size, 3), np.uint8)
+        out = np.empty((len(poses), h, w) + (() if segment else (3,)), np.uint8)
+        buf = np.empty((rows * h, cols * w, 3), np.uint8)
         for start in range(0, len(poses), per_pass):
             chunk = poses[start:start + per_pass]
             for t, pose in enumerate(chunk):
                 sgl.set_camera(pose)
                 col, row = t % cols, t // cols
-                mujoco.mjr_render(mujoco.MjrRect(col * size, (rows - 1 - row) * size, size, size), sgl.scn, sgl.con)
-            mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, cols * size, rows * size), sgl.con)
-            tiles = buf[::-1].reshape(rows, size, cols, size, 3).swapaxes(1, 2).reshape(-1, size, size, 3)
+                mujoco.mjr_render(mujoco.MjrRect(col * w, (rows - 1 - row) * h, w, h), sgl.scn, sgl.con)
+            mujoco.mjr_readPixels(buf, None, mujoco.MjrRect(0, 0, cols * w, rows * h), sgl.con)
+            tiles = buf[::-1].reshape(rows, h, cols, w, 3).swapaxes(1, 2).reshape(-1, h, w, 3)
             tiles = tiles[:len(chunk)]
             if segment:
                 ids = tiles[..., 0].astype(np.int32) | (tiles[..., 1].astype(np.int32) << 8) | (tiles[..., 2].astype(np.int32) << 16)
@@ -267,11 +287,12 @@ class SceneRenderer:
         out = {}
         for size in sizes:
             lay = layouts[size]
-            rgb = self._draw(sgl, poses, size, lay, all_groups, segment=False)
+            tile = (size, size)
+            rgb = self._draw(sgl, poses, tile, lay, all_groups, segment=False)
             # The ground can be left out of the id pass: every object lies at z >= 0 and every disk
             # camera above the ground, so the ground hides nothing and its pixels read 0 either way.
-            mask = self._draw(sgl, poses, size, lay, all_groups[1:], segment=True)
-            alone = self._draw(sgl, poses, size, lay, (mjcf.GROUP_SUBJECT,), segment=True)
+            mask = self._draw(sgl, poses, tile, lay, all_groups[1:], segment=True)
+            alone = self._draw(sgl, poses, tile, lay, (mjcf.GROUP_SUBJECT,), segment=True)
             min_px = truth.min_visible_px(size, self.config.min_visible_area_frac, self.config.min_visible_floor_px)
             unoccluded = (alone == ids["subject"][0]).sum(axis=(1, 2))
             box, visible, frac, count = truth.visibility(mask, unoccluded, ids["subject"][0], min_px)
@@ -295,10 +316,34 @@ class SceneRenderer:
         """
         if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or not MIN_SIZE <= size <= self.config.max_pose_size:
             raise ValueError(f"render_pose size must be an integer in {MIN_SIZE}..{self.config.max_pose_size}, got {size!r}")
+        return self.render_camera(scene, pose, size, size)
+
+    def render_camera(self, scene: Scene, pose: CameraPose, width_px: int, height_px: int,
+                      texture_lod_bias: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """RGB uint8 [H, W, 3] and instance-id mask uint8 [H, W] of a ``W × H`` camera frame.
+
+        The vertical field of view is ``scene.disk.fov_deg``, the horizontal one follows from the
+        aspect; the frame's centre ``H × H`` square is ``render_pose(scene, pose, H)`` when
+        ``W − H`` is even. ``texture_lod_bias`` (mipmap levels, in [0, 8]) filters the ground as a
+        frame that much smaller would (module docstring). Mask ids and sky as in :meth:`render_pose`.
+        """
+        bias = texture_lod_bias
+        if isinstance(bias, bool) or not (isinstance(bias, (int, float)) and 0.0 <= bias <= 8.0):
+            raise ValueError(f"render_camera texture_lod_bias must be a number in [0, 8], got {texture_lod_bias!r}")
+        for name, value, hi in (("width_px", width_px, self.config.max_buffer_px),
+                                ("height_px", height_px, self.config.max_pose_size)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not MIN_SIZE <= value <= hi:
+                raise ValueError(f"render_camera {name} must be an integer in {MIN_SIZE}..{hi}, got {value!r}")
         axes = camera_axes(pose)[:3]   # validates the pose before any drawing
-        size = int(size)
-        sgl = self._scene_gl(scene, (size, size))
+        wh = (int(width_px), int(height_px))
+        sgl = self._scene_gl(scene, wh)
         groups = (mjcf.GROUP_GROUND, mjcf.GROUP_SUBJECT, mjcf.GROUP_CONFUSOR, mjcf.GROUP_OBSTRUCTION)
-        rgb = self._draw(sgl, [axes], size, (1, 1), groups, segment=False, sky=True)[0]
-        mask = self._draw(sgl, [axes], size, (1, 1), groups, segment=True)[0]
+        if texture_lod_bias:
+            sgl.set_ground_lod_bias(texture_lod_bias)
+        try:
+            rgb = self._draw(sgl, [axes], wh, (1, 1), groups, segment=False, sky=True)[0]
+        finally:
+            if texture_lod_bias:
+                sgl.set_ground_lod_bias(0.0)
+        mask = self._draw(sgl, [axes], wh, (1, 1), groups, segment=True)[0]
         return rgb, mask

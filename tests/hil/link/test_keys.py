@@ -8,6 +8,7 @@ def test_every_key_sits_under_the_vehicle():
     keys = VehicleKeys("uav-7")
     assert keys.camera_frame == "curiosity/uav-7/camera/frame"
     assert keys.sim_truth == "curiosity/uav-7/sim/truth"
+    assert keys.sim_views == "curiosity/uav-7/sim/views"
     assert keys.annotation_request == "curiosity/uav-7/annotation/request"
     assert keys.annotation_reply == "curiosity/uav-7/annotation/reply"
     assert keys.status == "curiosity/uav-7/status"

@@ -159,3 +159,42 @@ def test_views_are_the_same_whatever_the_tile_layout(views):
     assert np.mean(v.mask != views[64].mask) < 1e-4
     assert np.abs(v.visible_frac - views[64].visible_frac).max() < 0.01
     assert np.mean(v.rgb != views[64].rgb) < 1e-3
+
+
+def test_render_camera_centre_square_is_the_square_render(renderer, views):
+    """A wide frame keeps the vertical field of view: its centre H×H square is render_pose at H."""
+    scene = views[84].scene
+    for pose in (grid_pose(scene.disk, 5, 0), grid_pose(scene.disk, 1, 13)):
+        rgb, mask = renderer.render_camera(scene, pose, 340, 180)
+        assert rgb.shape == (180, 340, 3) and rgb.dtype == np.uint8 and mask.shape == (180, 340)
+        square, square_mask = renderer.render_pose(scene, pose, 180)
+        x0 = (340 - 180) // 2
+        assert np.mean(mask[:, x0:x0 + 180] != square_mask) < 1e-3
+        diff = np.abs(rgb[:, x0:x0 + 180].astype(int) - square.astype(int))
+        assert np.mean(diff.max(axis=-1) > 0) < 1e-3 and np.mean(diff) < 0.05
+        # the wings see more of the ground to the sides: not a stretched copy of the square
+        assert np.mean(rgb[:, :x0] != square[:, :x0]) > 0.05
+    with pytest.raises(ValueError, match="width_px"):
+        renderer.render_camera(scene, pose, 8, 84)
+    with pytest.raises(ValueError, match="height_px"):
+        renderer.render_camera(scene, pose, 2000, 1100)
+    with pytest.raises(ValueError, match="texture_lod_bias"):
+        renderer.render_camera(scene, pose, 340, 180, texture_lod_bias=-1.0)
+
+
+def test_a_texture_lod_bias_filters_the_ground_as_the_smaller_render(renderer, views):
+    """A 5× taller frame samples the 84 view's rays at its block centres; with the ground's mipmaps
+    biased by log2(5) those pixels are the 84 render's, not a finer filtering of the ground."""
+    v = views[84]
+    scene = v.scene
+    for k, j in [(5, 3), (2, 20)]:
+        pose = grid_pose(scene.disk, k, j)
+        plain, _ = renderer.render_camera(scene, pose, 420, 420)
+        biased, mask = renderer.render_camera(scene, pose, 420, 420, texture_lod_bias=math.log2(5))
+        direct = v.rgb[k, j].astype(int)
+        off = np.abs(plain[2::5, 2::5].astype(int) - direct).mean()
+        on = np.abs(biased[2::5, 2::5].astype(int) - direct).mean()
+        assert on < 0.1 and on < off
+        assert np.mean(mask[2::5, 2::5] != v.mask[k, j]) < 1e-3
+    again, _ = renderer.render_camera(scene, pose, 420, 420)          # the bias does not stay behind
+    assert np.array_equal(again, plain)
