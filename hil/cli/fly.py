@@ -61,6 +61,9 @@ def build_config(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     cfg = build_config(args)       # everything checked before anything connects
+    import logging
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
+                        stream=sys.stderr)
     from hil.mission.daemon import fly
     from logs.summary import format_text, summarize_file
 

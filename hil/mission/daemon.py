@@ -431,6 +431,20 @@ def query_views(session, keys: VehicleKeys, timeout_s: float = VIEWS_TIMEOUT_S) 
                        "`curiosity sitl --scene-seed S` running and reachable over Zenoh?")
 
 
+def route_mavsdk_logs() -> None:
+    """MAVSDK's own log lines go to the ``mavsdk`` logger (warnings and errors as such, the rest as
+    debug) instead of straight to stderr, so the daemon's output stays readable."""
+    from mavsdk.logging import LogLevel, log_subscribe
+
+    mav_log = logging.getLogger("mavsdk")
+
+    def handler(level, message, file, line) -> bool:
+        mav_log.log(logging.WARNING if level >= LogLevel.WARN else logging.DEBUG, "%s", message)
+        return True
+
+    log_subscribe(handler)
+
+
 def mission_log_path(cfg: DaemonConfig) -> Path:
     if cfg.log_path is not None:
         return Path(cfg.log_path)
@@ -445,6 +459,7 @@ async def fly(cfg: DaemonConfig, on_step=None) -> MissionResult:
 
     keys = VehicleKeys(cfg.vehicle)
     path = mission_log_path(cfg)
+    route_mavsdk_logs()
     with open_session(listen=cfg.listen, connect=cfg.connect) as session:
         views = await asyncio.get_running_loop().run_in_executor(None, query_views, session, keys)
         metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
