@@ -122,11 +122,13 @@ def request_while_blocked(script, deadline_s: float, block_s: float):
         return asyncio.run(main(*sessions))
 
 
-@pytest.mark.parametrize("reply_at_s,outcome", [(0.1, Outcome.BOX), (0.3, Outcome.TIMEOUT)])
+@pytest.mark.parametrize("reply_at_s,outcome", [(0.1, Outcome.BOX), (1.4, Outcome.TIMEOUT)])
 def test_the_arrival_time_decides_whether_a_reply_is_late_not_a_busy_loop(reply_at_s, outcome):
-    """The loop is blocked past the 0.2-s deadline while the reply arrives: a reply that arrived in
-    time still counts; one that arrived after the deadline is refused although the request is pending."""
-    result, rejections = request_while_blocked(lambda r: [(reply_at_s, reply(r.request_id))], 0.2, 0.5)
+    """The loop is blocked past the 0.8-s deadline while the reply arrives: a reply that arrived in
+    time still counts; one that arrived after the deadline is refused although the request is pending.
+    (Margins of 0.6 s either side of the deadline: on a loaded 2-core machine a reply scheduled 0.1 s
+    before a 0.2-s deadline arrived after it.)"""
+    result, rejections = request_while_blocked(lambda r: [(reply_at_s, reply(r.request_id))], 0.8, 2.0)
     assert result.outcome is outcome
     if outcome is Outcome.TIMEOUT:
         assert [r.reason for r in rejections] == [RejectReason.EXPIRED] and "after the deadline" in rejections[0].detail
