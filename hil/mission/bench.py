@@ -6,8 +6,11 @@ three processes on loopback) and reads the daemon's own figures (``curiosity fly
 ====================================  ===============================================================
 figure                                meaning
 ====================================  ===============================================================
-decision_ms_p50, decision_ms_p99      wall ms from a frame's arrival at the daemon to the command it
-                                      decided on (JPEG decode, view, detections, state, policy)
+decision_ms_p50, decision_ms_p99      wall ms from a frame being there for the daemon (its arrival,
+                                      or the previous step's end if it came during that step) to the
+                                      command it decided on (JPEG decode, view, detections, policy)
+frame_age_ms_p50                      how long the step's frame had already waited when the daemon
+                                      became free (the camera's rate, not the daemon, sets it)
 annotation_overhead_ms_p50            a request's round trip over Zenoh less the operator's click
                                       (click_s / speed): publishing, the operator's matching, reply
 mcap_bytes_per_step, mcap_ms_per_step the log's size and the daemon's time in the writer, per step
@@ -46,13 +49,14 @@ def figures_from(stats: dict, speed: float, click_s: float) -> dict:
         "steps": stats["steps"], "requests": stats["requests_sent"], "ap_start": stats["p0"], "ap_end": stats["ap"],
         "decision_ms_p50": float(np.percentile(decision, 50)) if decision.size else None,
         "decision_ms_p99": float(np.percentile(decision, 99)) if decision.size else None,
+        "frame_age_ms_p50": float(np.percentile(stats["frame_age_ms"], 50)) if stats["frame_age_ms"] else None,
         "annotation_overhead_ms_p50": statistics.median(overhead) if overhead else None,
         "mcap_bytes_per_step": size / steps,
         "mcap_ms_per_step": stats["log_write_s"] / steps * 1e3,
         "cpu_share": stats["cpu_s"] / stats["wall_s"] if stats["wall_s"] > 0 else None,
         "peak_rss_mb": stats["peak_rss_mb"],
         "frames_dropped_share": stats["frames_dropped"] / stats["frames_received"] if stats["frames_received"] else None,
-        "mission_wall_s": stats["wall_s"],
+        "mission_wall_s": stats["wall_s"], "log_errors": stats["log_errors"],
     }
 
 

@@ -7,7 +7,8 @@ Tasks, each named: MAVSDK's telemetry streams (``vehicle.telemetry.*``, owned by
 the loop, :mod:`hil.mission.feeds`); operator presence (:class:`hil.link.operator_link.OperatorLink`);
 ``mission.log.vehicle`` (the vehicle's location, twice a second); ``mission.decisions`` (this
 module's step loop). The trainee and the tracker compute on two one-thread executors, so a
-training round, a tracker update and the flight overlap and never block the loop.
+training round, a tracker update and the flight overlap and never block the loop; the MCAP log is
+written on a third (:class:`BackgroundLog`).
 
 **A mission.** Query the scene's disk views (SITL: ``sim/views``) and score the base trainee on
 them (P_0); wait up to ``operator_wait_s`` for an operator; arm, take off to the disk height over
@@ -18,8 +19,9 @@ a training round runs in the executor and, on platform A or B, is padded on the 
 the profile's t_train; a move flies ``goto_grid`` while the round runs and the tracker follows the
 frames that arrive; a request publishes the frame and awaits the first valid reply (deadline in
 vehicle seconds, turned into wall seconds by the measured clock rate). ``t_i`` is the vehicle
-clock from the decision's frame being taken to the command's end; the AP scoring after a step
-(a SITL measurement, not part of flying) is left out of it.
+clock from the daemon being free for the step (after a move, that includes waiting for a frame
+taken at the new grid point) to the command's end; the AP scoring after a step (a SITL
+measurement, not part of flying) is left out of it.
 
 **Faults.** No frame for ``frame_timeout_s``: hold, log, and go on when frames return (give up
 and return home after ``LOST_CAMERA_GIVE_UP_S``). An operator reply that is malformed, for an
@@ -75,11 +77,16 @@ class MissionResult:
     rejections: int = 0
     requests_sent: int = 0
     decision_ms: list[float] = field(default_factory=list)
-    """Wall ms from the decision's frame arriving to its command starting, per step."""
+    """Wall ms from the decision's frame being there for the daemon (its arrival, or the end of the
+    previous step if it arrived during it) to the command starting, per step."""
     annotation_round_trip_s: list[float] = field(default_factory=list)
     """Wall seconds from publishing a request to its answer, per answered request."""
     log_write_s: float = 0.0
-    """Wall seconds spent in the MCAP writer's calls."""
+    """Wall seconds spent in the MCAP writer's calls (on the log's own thread)."""
+    log_errors: int = 0
+    """Log calls that failed (logged; the mission went on)."""
+    frame_age_ms: list[float] = field(default_factory=list)
+    """Wall ms a step's frame had waited when the daemon became free to take it (0 if it came later)."""
     cpu_s: float = 0.0
     wall_s: float = 0.0
     peak_rss_mb: float = 0.0
@@ -90,27 +97,45 @@ class MissionResult:
                 "clicks": self.clicks, "won": self.won, "frames_received": self.frames_received,
                 "frames_dropped": self.frames_dropped, "rejections": self.rejections,
                 "requests_sent": self.requests_sent, "decision_ms": self.decision_ms,
+                "frame_age_ms": self.frame_age_ms, "log_errors": self.log_errors,
                 "annotation_round_trip_s": self.annotation_round_trip_s, "log_write_s": self.log_write_s,
                 "cpu_s": self.cpu_s, "wall_s": self.wall_s, "peak_rss_mb": self.peak_rss_mb}
 
 
-class TimedLog:
-    """The mission log, with the wall time of every call added up (``MissionResult.log_write_s``)."""
+class BackgroundLog:
+    """The mission log's calls carried out in order on one writer thread, off the event loop.
+
+    A chunk the MCAP writer compresses, or one the flush thread is closing, would otherwise hold
+    the loop (and a decision) for tens of milliseconds. The wall time of every call adds up in
+    ``MissionResult.log_write_s``. A call that fails is logged and counted
+    (``MissionResult.log_errors``); the mission goes on, since flying safely matters more than a
+    record. :meth:`drain` waits for every call made so far.
+    """
 
     def __init__(self, mlog, result: "MissionResult"):
         self._mlog, self._result = mlog, result
         self.path = mlog.path
+        self._exec = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="mission-log")
+
+    def _run(self, method, args, kw) -> None:
+        t0 = time.perf_counter()
+        try:
+            method(*args, **kw)
+        except Exception as exc:        # a bad record or a full disk: say so, keep flying
+            self._result.log_errors += 1
+            log.error("mission log: %s failed: %s", method.__name__, exc)
+        finally:
+            self._result.log_write_s += time.perf_counter() - t0
 
     def __getattr__(self, name):
         method = getattr(self._mlog, name)
 
-        def timed(*args, **kw):
-            t0 = time.perf_counter()
-            try:
-                return method(*args, **kw)
-            finally:
-                self._result.log_write_s += time.perf_counter() - t0
-        return timed
+        def call(*args, **kw) -> None:
+            self._exec.submit(self._run, method, args, kw)
+        return call
+
+    def drain(self) -> None:
+        self._exec.shutdown(wait=True)
 
 
 class Daemon:
@@ -125,7 +150,7 @@ class Daemon:
         self.keys = VehicleKeys(cfg.vehicle)
         self.session = session
         self.result = MissionResult(Path(mission_log.path))
-        self.mlog = TimedLog(mission_log, self.result)
+        self.mlog = BackgroundLog(mission_log, self.result)
         self.loop = asyncio.get_running_loop()
         self.views = scene_views
         self.profile = PLATFORMS[cfg.profile_name]
@@ -145,6 +170,7 @@ class Daemon:
         self._cache = None
         self._t_frame_wall: dict[int, float] = {}
         self._on_step = on_step
+        self._arrival_seq: int | None = None
 
     # -- compute off the loop ------------------------------------------------------------------
     async def _trainee(self, fn, *args, **kw):
@@ -241,13 +267,13 @@ class Daemon:
 
     async def _steps(self) -> None:
         cfg, res, st = self.cfg, self.result, self.stepper
-        last_seq = None
+        after_seq = None
         while st.t_elapsed_s < cfg.seconds:
-            frame = await self._wait_frame(last_seq)
+            ready_wall, ready_vehicle_s = self.loop.time(), self.vehicle.vehicle_time_s
+            frame = await self._wait_frame(after_seq)
             if frame is None:
                 raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
-            last_seq = frame.seq
-            rec = await self._step(frame)
+            rec = await self._step(frame, ready_wall, ready_vehicle_s)
             res.steps.append(rec)
             if self._on_step is not None:
                 self._on_step(rec)
@@ -256,7 +282,9 @@ class Daemon:
                 res.won = True
                 self._note(f"won at step {rec.index}: AP {rec.ap:.3f} (P_0 {rec.p0:.3f}) after {rec.t_elapsed_s:.1f} s")
                 break
-            last_seq = max(last_seq, self.frames.newest.seq if self.frames.newest else last_seq)
+            # After a move the next decision needs a frame taken at the new grid point: one newer than
+            # any that had arrived by then. After a stay or a request the newest frame will do.
+            after_seq = self._arrival_seq if rec.kind == "move" else None
 
     async def _wait_frame(self, after_seq: int | None) -> CameraFrame | None:
         frame = await self.frames.next(after_seq, self.cfg.frame_timeout_s)
@@ -287,10 +315,13 @@ class Daemon:
         await self._tracker(self.stepper.track, self._view(frame))
         return frame.seq
 
-    async def _step(self, frame: CameraFrame) -> StepRecord:
+    async def _step(self, frame: CameraFrame, ready_wall: float, t0: float) -> StepRecord:
+        """One action-step on ``frame``; ``t0`` is the vehicle time the daemon became free for it
+        (so t_i holds any wait for a fresh frame after a move)."""
         v, st, cfg = self.vehicle, self.stepper, self.cfg
-        t0 = v.vehicle_time_s
         arrived_wall = self._t_frame_wall.pop(frame.seq, self.loop.time())
+        self.result.frame_age_ms.append(max(0.0, ready_wall - arrived_wall) * 1e3)
+        arrived_wall = max(arrived_wall, ready_wall)
         for seq in [s for s in self._t_frame_wall if s < frame.seq]:
             del self._t_frame_wall[seq]
         view = self._view(frame)
@@ -319,6 +350,7 @@ class Daemon:
                 seq = await self._follow(seq)
                 await asyncio.wait({goto}, timeout=0.05)
             await goto
+            self._arrival_seq = self.frames.newest.seq if self.frames.newest is not None else seq
             if rnd is not None:
                 await rnd
                 trained = True
@@ -385,6 +417,7 @@ class Daemon:
             part.close()
         self._trainee_exec.shutdown(wait=True)
         self._tracker_exec.shutdown(wait=True)
+        self.mlog.drain()
 
 
 @dataclass(frozen=True)
