@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
+from logs.reader import read_log
 from logs.schemas import CHANNELS
 
 
@@ -33,5 +34,11 @@ def test_the_demo_flies_a_mission_and_cleans_up(tmp_path):
     assert topics == {spec.topic for spec in CHANNELS.values()}
     assert counts["/policy/step"] > 0 and counts["/camera/image"] > counts["/policy/step"]
     assert {"config", "seeds", "versions"} <= metadata
+    log = read_log(log_path, topics=("/policy/step", "/annotation/request", "/annotation/reply"))
+    asked = {m["request_id"] for _, m in log.messages["/annotation/request"]}
+    answered = {m["request_id"] for _, m in log.messages["/annotation/reply"] if m["status"] == "accepted"}
+    assert asked and answered == asked, "the operator left a request unanswered"
+    steps = [m for _, m in log.messages["/policy/step"]]
+    assert steps[-1]["ap"] > steps[0]["p0"], "AP did not rise"
     leftover = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
     assert leftover == [], f"processes still running: {leftover}"
