@@ -8,7 +8,7 @@ STAMP   := $(VENV)/.installed
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test install system-deps bench clean
+.PHONY: demo test install install-service system-deps bench clean
 
 demo: install system-deps
 	$(VENV)/bin/curiosity demo
@@ -24,6 +24,9 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
+
+install-service: install
+	$(VENV)/bin/curiosity service install --prefix $(CURDIR)
 
 system-deps:
 	@bash scripts/system-deps.sh

@@ -79,8 +79,19 @@ def run(args: argparse.Namespace) -> int:
     async def main():
         task = asyncio.current_task()
         loop = asyncio.get_running_loop()
-        loop.add_signal_handler(signal.SIGTERM, task.cancel)
-        return await fly(cfg, on_step=on_step)
+        daemons = []
+
+        def on_sigterm() -> None:
+            # The first SIGTERM ends the mission after the step under way, then returns or lands
+            # (mission.on_stop) and closes the log; a second one (or one before the daemon exists)
+            # cancels at once, which still returns the vehicle home on the way out.
+            if daemons and not daemons[0]._stop.is_set():
+                daemons[0].request_stop("SIGTERM")
+            else:
+                task.cancel()
+
+        loop.add_signal_handler(signal.SIGTERM, on_sigterm)
+        return await fly(cfg, on_step=on_step, on_daemon=daemons.append)
 
     try:
         result = asyncio.run(main())

@@ -9,6 +9,7 @@
     platform = "A"                     # A | B | native
     seconds = 300.0                    # mission time (sum of step times, vehicle seconds)
     end_on_win = true                  # SITL: stop once AP wins (policy.reward)
+    on_stop = "return"                 # SIGTERM: return home (or "land" where it is)
 
     [zenoh]
     listen = ["tcp/127.0.0.1:7447"]
@@ -62,6 +63,9 @@ class DaemonConfig:
     """[mission] seconds: mission time, the sum of the steps' vehicle-clock times (paper: 5 min)."""
     end_on_win: bool = True
     """[mission] end_on_win: end when AP wins (AP ≥ 0.85 or AP − P_0 ≥ 0.70; SITL only)."""
+    on_stop: str = "return"
+    """[mission] on_stop: what a stop request (SIGTERM, ``systemctl stop``) does after the step under
+    way: ``return`` home and land, or ``land`` where the vehicle is."""
     click_s: float = 0.9
     """[mission] click_s: t_click of the time model the log compares against (paper: 0.9 s)."""
     request_deadline_s: float = 5.0
@@ -107,6 +111,8 @@ class DaemonConfig:
             value = getattr(self, name)
             if not (_real(value) and value >= lo):
                 raise ConfigError(f"{key} must be a number >= {lo:g}, got {value!r}")
+        if self.on_stop not in ("return", "land"):
+            raise ConfigError(f"mission.on_stop must be return or land, got {self.on_stop!r}")
         if not isinstance(self.end_on_win, bool):
             raise ConfigError(f"mission.end_on_win must be true or false, got {self.end_on_win!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -144,7 +150,7 @@ class DaemonConfig:
 _KEYS = {
     ("vehicle", "name"): "vehicle", ("vehicle", "url"): "url", ("vehicle", "origin"): "origin",
     ("mission", "policy"): "policy", ("mission", "platform"): "platform", ("mission", "seconds"): "seconds",
-    ("mission", "end_on_win"): "end_on_win", ("mission", "click_s"): "click_s",
+    ("mission", "end_on_win"): "end_on_win", ("mission", "click_s"): "click_s", ("mission", "on_stop"): "on_stop",
     ("mission", "request_deadline_s"): "request_deadline_s", ("mission", "operator_wait_s"): "operator_wait_s",
     ("mission", "frame_timeout_s"): "frame_timeout_s", ("mission", "seed"): "seed",
     ("zenoh", "listen"): "listen", ("zenoh", "connect"): "connect",

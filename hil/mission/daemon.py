@@ -141,7 +141,7 @@ class BackgroundLog:
 class Daemon:
     """One mission; :meth:`run` does it all. Construct inside a running loop."""
 
-    def __init__(self, cfg: DaemonConfig, session, mission_log, scene_views, on_step=None):
+    def __init__(self, cfg: DaemonConfig, session, mission_log, scene_views, on_step=None, notifier=None):
         from perception.trainee import Trainee, TraineeConfig
         from policy.baselines import make_policy
         from policy.reward import RewardConfig
@@ -171,6 +171,10 @@ class Daemon:
         self._t_frame_wall: dict[int, float] = {}
         self._on_step = on_step
         self._arrival_seq: int | None = None
+        from hil.mission.notify import Notifier
+        self.notifier = notifier if notifier is not None else Notifier({})
+        self._stop = asyncio.Event()
+        self._stop_reason = ""
 
     # -- compute off the loop ------------------------------------------------------------------
     async def _trainee(self, fn, *args, **kw):
@@ -223,13 +227,30 @@ class Daemon:
             await asyncio.sleep(0.5)
 
     # -- the mission -------------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """End the mission after the step under way (SIGTERM): then return or land as configured."""
+        if not self._stop.is_set():
+            self._stop_reason = reason
+            self._stop.set()
+
+    async def _beat(self) -> None:
+        """WATCHDOG=1 at half systemd's interval, from the loop: a frozen loop stops the beats."""
+        period_s = self.notifier.watchdog_s / 2.0
+        while True:
+            self.notifier.watchdog()
+            await asyncio.sleep(period_s)
+
     async def run(self, vehicle) -> MissionResult:
         self.vehicle = vehicle
         cfg, res = self.cfg, self.result
         t_wall0, cpu0 = time.perf_counter(), time.process_time()
+        beats = (asyncio.create_task(self._beat(), name="mission.watchdog")
+                 if self.notifier.watchdog_s else None)
+        self.notifier.status("scoring the base trainee on the scene's views")
         self._cache = await self._trainee(self.trainee.prepare_views, self.views.rgb)
         self.stepper.p0 = self.stepper.ap = res.p0 = res.ap = await self._trainee(self._score)
         self._note(f"scene {self.views.scene_seed}: P_0 = {res.p0:.3f} over {self.views.n_views} views")
+        self.notifier.status("connecting to the autopilot")
         await vehicle.connect()
         await vehicle.wait_healthy()
         if cfg.origin is None:
@@ -237,27 +258,40 @@ class Daemon:
             vehicle.place_disk(*default_disk_origin(*vehicle.home, self.views.disk))
         else:
             vehicle.place_disk(*cfg.origin)
+        self.notifier.ready(f"ready: scene {self.views.scene_seed}, P_0 {res.p0:.3f}, waiting for an operator")
         logger = asyncio.create_task(self._log_vehicle(), name="mission.log.vehicle")
         try:
             if not await self.link.wait_for_operator(cfg.operator_wait_s):
                 self._note(f"no operator online after {cfg.operator_wait_s:g} s: flying, asking nobody", "warning")
-            await vehicle.arm()
-            await vehicle.takeoff(self.views.disk.h_m)
-            k0, j0 = self.views.disk.n_orbits - 1, 0
-            await vehicle.goto_grid(k0, j0)
-            self._note(f"on the disk at grid point ({k0}, {j0}); mission of {cfg.seconds:g} s, "
-                       f"policy {cfg.policy}, platform {cfg.platform}")
-            decisions = asyncio.create_task(self._steps(), name="mission.decisions")
-            await decisions
+            if not self._stop.is_set():
+                self.notifier.status("taking off")
+                await vehicle.arm()
+                await vehicle.takeoff(self.views.disk.h_m)
+                k0, j0 = self.views.disk.n_orbits - 1, 0
+                await vehicle.goto_grid(k0, j0)
+                self._note(f"on the disk at grid point ({k0}, {j0}); mission of {cfg.seconds:g} s, "
+                           f"policy {cfg.policy}, platform {cfg.platform}")
+                decisions = asyncio.create_task(self._steps(), name="mission.decisions")
+                await decisions
+            if self._stop.is_set():
+                self._note(f"mission ended early: {self._stop_reason}", "warning")
         finally:
             try:
                 if vehicle.armed:
-                    self._note("returning home")
-                    await vehicle.return_to_launch(wait=True)
+                    landing = "land" if self._stop.is_set() and cfg.on_stop == "land" else "return"
+                    self._note("landing here" if landing == "land" else "returning home")
+                    self.notifier.status("landing" if landing == "land" else "returning home")
+                    if landing == "land":
+                        await vehicle.land(wait=True)
+                    else:
+                        await vehicle.return_to_launch(wait=True)
                     self._note("landed and disarmed")
             finally:
-                logger.cancel()
-                await asyncio.gather(logger, return_exceptions=True)
+                self.notifier.stopping("landed; closing the log")
+                for task in (logger, beats):
+                    if task is not None:
+                        task.cancel()
+                await asyncio.gather(*(t for t in (logger, beats) if t is not None), return_exceptions=True)
                 res.wall_s = time.perf_counter() - t_wall0
                 res.cpu_s = time.process_time() - cpu0
                 res.frames_received, res.frames_dropped = self.frames.received, self.frames.dropped
@@ -268,13 +302,19 @@ class Daemon:
     async def _steps(self) -> None:
         cfg, res, st = self.cfg, self.result, self.stepper
         after_seq = None
-        while st.t_elapsed_s < cfg.seconds:
+        freeze_after = _fault_freeze_after_steps()
+        while st.t_elapsed_s < cfg.seconds and not self._stop.is_set():
+            if freeze_after is not None and st.steps >= freeze_after:
+                log.error("fault injection: the decision loop freezes the event loop now")
+                time.sleep(3600.0)       # CURIOSITY_FAULT_FREEZE_AFTER_STEPS: tests of the watchdog
             ready_wall, ready_vehicle_s = self.loop.time(), self.vehicle.vehicle_time_s
             frame = await self._wait_frame(after_seq)
             if frame is None:
                 raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
             rec = await self._step(frame, ready_wall, ready_vehicle_s)
             res.steps.append(rec)
+            self.notifier.status(f"step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); AP {rec.ap:.3f} "
+                                 f"(P_0 {rec.p0:.3f}); {rec.clicks} clicks; {rec.t_elapsed_s:.0f} of {cfg.seconds:g} s")
             if self._on_step is not None:
                 self._on_step(rec)
             res.ap, res.clicks = rec.ap, rec.clicks
@@ -464,6 +504,15 @@ def query_views(session, keys: VehicleKeys, timeout_s: float = VIEWS_TIMEOUT_S) 
                        "`curiosity sitl --scene-seed S` running and reachable over Zenoh?")
 
 
+def _fault_freeze_after_steps() -> int | None:
+    """Fault injection for the watchdog's tests: ``CURIOSITY_FAULT_FREEZE_AFTER_STEPS=N`` makes the
+    decision loop block the event loop after N steps (never set in service)."""
+    import os
+
+    value = os.environ.get("CURIOSITY_FAULT_FREEZE_AFTER_STEPS")
+    return int(value) if value and value.isdigit() else None
+
+
 def route_mavsdk_logs() -> None:
     """MAVSDK's own log lines go to the ``mavsdk`` logger (warnings and errors as such, the rest as
     debug) instead of straight to stderr, so the daemon's output stays readable."""
@@ -484,9 +533,12 @@ def mission_log_path(cfg: DaemonConfig) -> Path:
     return Path(cfg.log_dir) / time.strftime("mission-%Y%m%d-%H%M%S.mcap")
 
 
-async def fly(cfg: DaemonConfig, on_step=None) -> MissionResult:
+async def fly(cfg: DaemonConfig, on_step=None, on_daemon=None) -> MissionResult:
     """Fly one mission with ``cfg`` (see the module docstring); returns what happened.
-    ``on_step(record)`` is called after each step (the CLI's progress bar)."""
+    ``on_step(record)`` is called after each step (the CLI's progress bar); ``on_daemon(daemon)``
+    once the daemon exists (the CLI hooks SIGTERM to :meth:`Daemon.request_stop`)."""
+    from hil.mission.notify import Notifier
+
     from flight.vehicle import Vehicle, VehicleConfig
     from logs.writer import MissionLog, installed_versions
 
@@ -498,10 +550,14 @@ async def fly(cfg: DaemonConfig, on_step=None) -> MissionResult:
         metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
                     "versions": installed_versions("curiosity", "torch", "mavsdk", "eclipse-zenoh", "mcap")}
         with MissionLog(path, metadata=metadata) as mlog:
-            daemon = Daemon(cfg, session, mlog, views, on_step=on_step)
+            notifier = Notifier()
+            daemon = Daemon(cfg, session, mlog, views, on_step=on_step, notifier=notifier)
+            if on_daemon is not None:
+                on_daemon(daemon)
             vehicle = Vehicle(VehicleConfig(url=cfg.url, cruise_speed_mps=cfg.s_a_mps, disk=views.disk))
             try:
                 return await daemon.run(vehicle)
             finally:
                 await vehicle.close()
                 daemon.close()
+                notifier.close()
