@@ -7,8 +7,13 @@ convolutions (32@8×8/4, 64@4×4/2, 64@3×3/1, ReLU) and a 512-unit layer; the p
 ``Q = V + A − mean(A)`` over the six actions. Views enter as uint8 and are scaled to [0, 1] inside.
 Inputs are sequences ``[B, T, ...]``; the LSTM state ``(h, c)``, each ``[1, B, H]``, goes in and
 comes out so that an episode can be stepped one action at a time or replayed as a sequence
-(R2D2-style training with the target network of double Q is not built yet: issue "The curiosity
-agent, trained").
+(:mod:`policy.train` trains it, R2D2-style). ``encode`` (everything before the LSTM) and ``head``
+(the dueling head) are exposed for the learner's burn-in. Beside the paper's shape,
+:data:`NETWORKS` names a smaller one (``"small"``, a quarter of the parameters) and a tiny one for tests.
+
+**w_n as an input** (beyond the paper, its "future work"): with ``AgentConfig.wn_input`` the
+annoyance weight w_n joins the position vector (the position branch takes 3 numbers), so one
+network can be run at any w_n; ``forward(..., wn=...)`` then needs it, ``[B, T]``.
 
 **Checkpoint** (:func:`save_agent`, :func:`load_agent`): a ``torch.save`` dictionary
 ``{"format": "curiosity-agent", "version": 1, "config": AgentConfig fields, "state_dict": ...,
@@ -16,12 +21,17 @@ agent, trained").
 tensor (a wrong or damaged file raises :class:`AgentCheckpointError` naming the file and what is
 wrong). Files are written atomically.
 
+**Card**: beside ``agent.pt`` a JSON card ``agent.json`` may say how the agent was made (platform,
+w_n, steps, wall time, commit, validation summary); :func:`read_card` reads it (``{}`` without one).
+
 **Policy** (:class:`AgentPolicy`): greedy on the Q-values, the LSTM state carried from step to
 step and cleared by ``reset()`` (a new episode); ``q_values`` keeps the last step's values for
-logging. It has the baselines' interface (``reset()``, ``policy(obs) -> action``).
+logging. It has the baselines' interface (``reset()``, ``policy(obs) -> action``). A w_n-conditioned
+network is given its w_n when the policy is made (default: the card's ``w_n``, else 0).
 """
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -61,10 +71,15 @@ class AgentConfig:
     """LSTM units. The paper does not give them; 512 as R2D2 (Kapturowski et al., 2019)."""
     n_actions: int = 6
     """Algorithm 1's actions."""
+    wn_input: bool = False
+    """Take w_n as a third number beside the position (the w_n-conditioned agent, issue #11; the
+    paper trains one agent per w_n)."""
 
     def __post_init__(self) -> None:
         sizes = [self.view_channels, self.view_size, self.view_fc, self.position_fc, self.lstm_hidden,
                  self.n_actions, *self.fused_fc, *(v for layer in self.conv for v in layer)]
+        if not isinstance(self.wn_input, bool):
+            raise ValueError(f"AgentConfig.wn_input must be True or False, got {self.wn_input!r}")
         if any(int(v) != v or v < 1 for v in sizes) or not self.conv:
             raise ValueError(f"AgentConfig: every size must be a positive integer, got {self}")
         side = self.view_size
@@ -87,6 +102,28 @@ class AgentConfig:
         d["fused_fc"] = tuple(d.get("fused_fc", AgentConfig.fused_fc))
         return AgentConfig(**d)
 
+    @property
+    def position_inputs(self) -> int:
+        """Numbers entering the position branch: ``[α/360, r/r_max]`` (and w_n)."""
+        return 3 if self.wn_input else 2
+
+
+NETWORKS = {
+    "paper": AgentConfig(),
+    "small": AgentConfig(conv=((16, 8, 4), (32, 4, 2), (32, 3, 1)), view_fc=256, fused_fc=(256,), lstm_hidden=256),
+    "tiny": AgentConfig(conv=((8, 8, 4), (16, 4, 2), (16, 3, 1)), view_fc=64, fused_fc=(64,), lstm_hidden=32),
+}
+"""Named shapes: the paper's (4.3 M parameters), a smaller one (1.0 M: half the channels, one
+fused layer, 256 units; ours, a lever for the CPU budget of issue #11), and a tiny one (0.1 M)
+for tests and debugging runs of seconds."""
+
+
+def network_config(name: str, wn_input: bool = False) -> AgentConfig:
+    """The named shape (:data:`NETWORKS`), with or without the w_n input."""
+    if name not in NETWORKS:
+        raise ValueError(f"unknown network {name!r}: use one of {sorted(NETWORKS)}")
+    return AgentConfig(**{**asdict(NETWORKS[name]), "wn_input": bool(wn_input)})
+
 
 class CuriosityNet(nn.Module):
     """Recurrent dueling Q-network: ``(view [B, T, N, N, 5] uint8, position [B, T, 2], state)``
@@ -101,7 +138,7 @@ class CuriosityNet(nn.Module):
             channels = out
         self.convs = nn.ModuleList(convs)
         self.view_fc = nn.Linear(cfg.conv_out, cfg.view_fc)
-        self.position_fc = nn.Linear(2, cfg.position_fc)
+        self.position_fc = nn.Linear(cfg.position_inputs, cfg.position_fc)
         fused, width = [], cfg.view_fc + cfg.position_fc
         for units in cfg.fused_fc:
             fused.append(nn.Linear(width, units))
@@ -111,27 +148,42 @@ class CuriosityNet(nn.Module):
         self.value = nn.Linear(cfg.lstm_hidden, 1)
         self.advantage = nn.Linear(cfg.lstm_hidden, cfg.n_actions)
 
-    def forward(self, view: torch.Tensor, position: torch.Tensor,
-                state: tuple[torch.Tensor, torch.Tensor] | None = None):
+    def encode(self, view: torch.Tensor, position: torch.Tensor, wn: torch.Tensor | None = None) -> torch.Tensor:
+        """Everything before the LSTM: ``[B, T, ...]`` inputs → ``[B, T, F]`` features."""
         b, t = view.shape[:2]
         x = view.reshape(b * t, *view.shape[2:]).permute(0, 3, 1, 2).float() * (1.0 / 255.0)
         for conv in self.convs:
             x = F.relu(conv(x))
         x = F.relu(self.view_fc(x.flatten(1)))
-        p = F.relu(self.position_fc(position.reshape(b * t, 2).float()))
+        pos = position.reshape(b * t, 2).float()
+        if self.cfg.wn_input:
+            if wn is None:
+                raise ValueError("this network takes w_n as an input (AgentConfig.wn_input): pass wn=[B, T]")
+            pos = torch.cat([pos, wn.reshape(b * t, 1).float()], 1)
+        p = F.relu(self.position_fc(pos))
         x = torch.cat([x, p], 1)
         for layer in self.fused:
             x = F.relu(layer(x))
-        x, state = self.lstm(x.reshape(b, t, -1), state)
+        return x.reshape(b, t, -1)
+
+    def head(self, x: torch.Tensor) -> torch.Tensor:
+        """The dueling head on LSTM outputs: ``Q = V + A − mean(A)``."""
         adv = self.advantage(x)
-        return self.value(x) + adv - adv.mean(dim=-1, keepdim=True), state
+        return self.value(x) + adv - adv.mean(dim=-1, keepdim=True)
+
+    def forward(self, view: torch.Tensor, position: torch.Tensor,
+                state: tuple[torch.Tensor, torch.Tensor] | None = None, wn: torch.Tensor | None = None):
+        x, state = self.lstm(self.encode(view, position, wn), state)
+        return self.head(x), state
 
 
-def save_agent(path: str | Path, net: CuriosityNet, meta: dict | None = None) -> Path:
-    """Write ``net`` (its config and weights) as an agent checkpoint, atomically."""
+def save_agent(path: str | Path, net: CuriosityNet, meta: dict | None = None, half: bool = False) -> Path:
+    """Write ``net`` (its config and weights) as an agent checkpoint, atomically; ``half`` stores
+    the weights as float16 (half the size; loaded back as float32)."""
+    dtype = torch.float16 if half else None
     payload = {"format": FORMAT, "version": VERSION, "config": asdict(net.cfg),
-               "state_dict": {k: v.detach().clone().contiguous() for k, v in net.state_dict().items()},
-               "meta": dict(meta or {})}
+               "state_dict": {k: v.detach().clone().to(dtype or v.dtype).contiguous() for k, v in net.state_dict().items()},
+               "half": bool(half), "meta": dict(meta or {})}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write(path, lambda f: torch.save(payload, f))
@@ -150,21 +202,53 @@ def load_agent(path: str | Path) -> tuple[CuriosityNet, dict]:
     state = payload.get("state_dict")
     if not isinstance(state, dict):
         raise AgentCheckpointError(f"{path}: no network weights")
-    check_state(path, "network", state, net.state_dict(), AgentCheckpointError, "this network")
-    net.load_state_dict(state)
+    expected = net.state_dict()
+    if payload.get("half"):
+        expected = {k: v.half() for k, v in expected.items()}
+    check_state(path, "network", state, expected, AgentCheckpointError, "this network")
+    net.load_state_dict(state)          # float16 weights are cast to the network's float32
     return net.eval(), dict(payload.get("meta") or {})
 
 
-class AgentPolicy:
-    """Greedy action from a :class:`CuriosityNet`, the LSTM state carried between calls."""
+def card_path(path: str | Path) -> Path:
+    """Where an agent file's JSON card lies: ``agent.pt`` → ``agent.json``."""
+    return Path(path).with_suffix(".json")
 
-    def __init__(self, net: CuriosityNet):
+
+def read_card(path: str | Path) -> dict:
+    """The JSON card beside an agent file (``{}`` when there is none); a card that is not a JSON
+    object raises :class:`AgentCheckpointError` naming it."""
+    card = card_path(path)
+    if not card.is_file():
+        return {}
+    try:
+        got = json.loads(card.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AgentCheckpointError(f"{card}: unreadable agent card ({exc})") from exc
+    if not isinstance(got, dict):
+        raise AgentCheckpointError(f"{card}: an agent card must be a JSON object")
+    return got
+
+
+class AgentPolicy:
+    """Greedy action from a :class:`CuriosityNet`, the LSTM state carried between calls; a
+    w_n-conditioned network is run at ``w_n``."""
+
+    def __init__(self, net: CuriosityNet, w_n: float = 0.0):
         self.net = net.eval()
+        if not 0.0 <= float(w_n) <= 1.0:
+            raise ValueError(f"AgentPolicy: w_n must lie in [0, 1], got {w_n}")
+        self.w_n = float(w_n)
+        self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 
     @staticmethod
-    def from_checkpoint(path: str | Path) -> "AgentPolicy":
-        return AgentPolicy(load_agent(path)[0])
+    def from_checkpoint(path: str | Path, w_n: float | None = None) -> "AgentPolicy":
+        """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network."""
+        net, _ = load_agent(path)
+        if w_n is None:
+            w_n = float(read_card(path).get("w_n", 0.0) or 0.0)
+        return AgentPolicy(net, w_n)
 
     def reset(self) -> None:
         """A new episode: forget the recurrent state."""
@@ -175,6 +259,6 @@ class AgentPolicy:
         with torch.inference_mode():
             view = torch.from_numpy(np.ascontiguousarray(obs["view"]))[None, None]
             position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
-            q, self.state = self.net(view, position, self.state)
+            q, self.state = self.net(view, position, self.state, wn=self._wn)
         self.q_values = q[0, 0].numpy().copy()
         return int(np.argmax(self.q_values))

@@ -9,6 +9,7 @@ them, and ``P_telapsed`` in 1-second bins (``out/p_telapsed.csv``, plotted in
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,8 +28,10 @@ from policy.reward import RewardConfig
 class RolloutConfig:
     policy: str = "heuristic"
     """"random", "heuristic" (policy.baselines), or an agent checkpoint's path (policy.agent)."""
-    platform: str = "A"
+    platform: str | None = "A"
+    """Platform profile; None = the agent card's platform (policy.agent.read_card), else "A"."""
     w_n: float = 0.0
+    """w_n of the reward, and the w_n a w_n-conditioned agent is run at."""
     seeds: tuple[int, ...] = ()
     """Evaluation seeds, one episode each."""
     seconds: float = 300.0
@@ -59,7 +62,9 @@ def run_rollout(cfg: RolloutConfig, env: CuriosityEnv | None = None) -> dict:
 
     if not cfg.seeds:
         raise ValueError("run_rollout needs at least one evaluation seed")
-    policy = make_policy(cfg.policy, cfg.policy_seed, platform=cfg.platform)   # a bad checkpoint fails here
+    if cfg.platform is None:
+        cfg = dataclasses.replace(cfg, platform=_card_platform(cfg.policy))
+    policy = make_policy(cfg.policy, cfg.policy_seed, platform=cfg.platform, w_n=cfg.w_n)   # a bad checkpoint fails here
     env = env or CuriosityEnv(EnvConfig(platform=cfg.platform, mode="eval", eval_seconds=cfg.seconds,
                                         eval_seeds=tuple(cfg.seeds), reward=RewardConfig(w_n=cfg.w_n),
                                         **cfg.env_overrides))
@@ -82,6 +87,14 @@ def run_rollout(cfg: RolloutConfig, env: CuriosityEnv | None = None) -> dict:
         plot_p_telapsed({cfg.policy: bins}, cfg.out / "p_telapsed.png",
                         title=f"P_telapsed, platform {cfg.platform}, {len(traces)} evaluation scenes")
     return summary
+
+
+def _card_platform(spec: str) -> str:
+    """An agent checkpoint's platform from its card; "A" for the baselines or without a card."""
+    if spec in ("random", "heuristic"):
+        return "A"
+    from policy.agent import read_card
+    return str(read_card(spec).get("platform", "A"))
 
 
 def plot_p_telapsed(curves: dict[str, np.ndarray], path: Path, title: str = "") -> None:
