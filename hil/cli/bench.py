@@ -20,6 +20,7 @@ BENCHES = {
     "env": "policy.bench",
     "sitl": "flight.sitl.bench",
     "daemon": "hil.mission.bench",
+    "agent": "policy.train.bench",
 }
 
 

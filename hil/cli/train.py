@@ -1,0 +1,102 @@
+"""``curiosity train``: train the curiosity agent (recurrent double DQN, policy.train); ``curiosity
+train plot DIR``: its training curves."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def _wn_range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--wn-range takes LO:HI, got {text!r}")
+    if not 0.0 <= lo <= hi <= 1.0:
+        raise argparse.ArgumentTypeError(f"--wn-range LO:HI needs 0 <= LO <= HI <= 1, got {text!r}")
+    return lo, hi
+
+
+#: option dest -> TrainConfig field
+FIELDS = {"platform": "platform", "wn": "w_n", "wn_range": "wn_range", "steps": "steps", "seed": "seed",
+          "network": "network", "actors": "n_actors", "actor_procs": "actor_procs", "eval_every": "eval_every",
+          "checkpoint_every": "checkpoint_every"}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "train", help="train the curiosity agent (recurrent double DQN) on the simulated environment",
+        description="Train the curiosity agent on training scenes: R2D2-style recurrent double DQN with "
+        "a target network, n-step returns, prioritised sequence replay and heuristic demonstrations "
+        "(policy.train; every hyperparameter and its source in policy/train/config.py). Shows a progress "
+        "bar, evaluates greedily on validation scenes against Random and the heuristic, writes "
+        "metrics.jsonl, checkpoints that resume bit-exactly, and agent.pt/best.pt with JSON cards. "
+        "Ctrl-C stops at the end of the current phase with a checkpoint. "
+        "'curiosity train plot DIR' draws DIR/training.png from a run's metrics.",
+        epilog="examples: curiosity train --platform A --wn 0 --steps 200000 --out out/train/A_wn0 | "
+               "curiosity train --resume out/train/A_wn0 --steps 300000 | curiosity train plot out/train/A_wn0")
+    p.add_argument("what", nargs="?", choices=["plot"], help="plot: draw the training curves of the run in DIR")
+    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot")
+    p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
+                   "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
+    p.add_argument("--wn", type=float, default=None, help="w_n, the weight of the annoyance penalty (default 0)")
+    p.add_argument("--wn-range", type=_wn_range, default=None, metavar="LO:HI",
+                   help="train the w_n-conditioned agent: w_n drawn from LO:HI per episode and fed to the network")
+    p.add_argument("--steps", type=int, default=None, help="env steps to train for, in all (default: TrainConfig's "
+                   "200000); on --resume, raise it to go on")
+    p.add_argument("--out", type=Path, default=None, help="run directory (default out/train/<platform>_wn<W>)")
+    p.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                   help="go on with the run in DIR from its checkpoint (its config; --steps may be raised)")
+    p.add_argument("--seed", type=int, default=None, help="the run's seed (default 0)")
+    p.add_argument("--network", choices=["paper", "small", "tiny"], default=None, help="network shape: paper (the default), small or tiny (policy.agent.NETWORKS)")
+    p.add_argument("--actors", type=int, default=None, help="actors, each with its own env and ε (default 2)")
+    p.add_argument("--actor-procs", type=int, default=None,
+                   help="worker processes for the actors; 0 runs them in this process (default 1)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between validations (default 20000)")
+    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 10000)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from hil.cli import UsageError
+
+    if args.what == "plot":
+        if args.dir is None:
+            raise UsageError("train plot needs the run directory: curiosity train plot DIR")
+        from policy.train.plot import plot_run
+        print(f"training curves in {plot_run(args.dir)}")
+        return 0
+    if args.dir is not None:
+        raise UsageError(f"unexpected argument {str(args.dir)!r} (did you mean 'curiosity train plot DIR'?)")
+    from hil.cli.bench import format_table
+    from policy.train.config import TrainConfig
+    from policy.train.loop import read_run_config, train
+
+    given = {field: getattr(args, dest) for dest, field in FIELDS.items() if getattr(args, dest) is not None}
+    if args.resume is not None:
+        if args.out is not None and args.out.resolve() != args.resume.resolve():
+            raise UsageError("--resume DIR goes on in DIR: leave out --out")
+        out = args.resume
+        cfg = TrainConfig.from_dict({**read_run_config(out).to_dict(), **given})
+    else:
+        if args.platform is None:
+            raise UsageError("--platform A|B is required for a new run (or --resume DIR)")
+        cfg = TrainConfig(**given)
+        if args.out is not None:
+            out = args.out
+        else:
+            tag = f"wn{cfg.wn_range[0]:g}-{cfg.wn_range[1]:g}" if cfg.wn_range else f"wn{cfg.w_n:g}"
+            out = Path("out") / "train" / f"{cfg.platform}_{tag}"
+    summary = train(cfg, out, resume=args.resume is not None, progress=not args.no_progress)
+    flat = {k: v for k, v in summary.items() if not isinstance(v, dict)}
+    print(format_table(flat))
+    if summary.get("last_eval"):
+        for name, figures in summary["last_eval"].items():
+            print(f"validation {name}: " + ", ".join(f"{k} {v:.4g}" for k, v in figures.items()
+                                                      if isinstance(v, float)))
+    print(f"run in {out}: agent.pt, best.pt, metrics.jsonl (curiosity train plot {out})")
+    if args.json:
+        print(json.dumps(summary, default=float))
+    return 130 if summary.get("interrupted") else 0

@@ -1,0 +1,219 @@
+"""``TrainConfig``: every hyperparameter of training the curiosity agent, in one place.
+
+Each field says where its default comes from: the paper (Teng & Iannucci 2019), R2D2
+(Kapturowski et al. 2019), Ape-X (Horgan et al. 2018), DQfD (Hester et al. 2018), Nature DQN
+(Mnih et al. 2015), or, marked "ours", the reason we chose it. The paper gives the network and the
+environment but none of the DQN hyperparameters; the values here are starting points for a CPU
+budget of thousands of learner updates (issue #11), to be tuned on validation scenes only.
+
+Steps are counted in **env steps** (action-steps, summed over actors) and learner **updates**.
+Schedules are in absolute env steps, not fractions of ``steps``, so that a run extended with a
+larger ``--steps`` on resume follows the same schedule as one started with it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from flight.timing import PLATFORMS
+from policy.agent import NETWORKS, AgentConfig, network_config
+
+ENVS = ("curiosity", "debug")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    # -- the game ---------------------------------------------------------------------------------
+    platform: str = "A"
+    """Platform profile the agent trains for, "A" or "B" (paper §Experiments: Agents A and B)."""
+    w_n: float = 0.0
+    """w_n of the reward (paper: 0 for Agents A and B, 0.3 and 0.6 for the w_n study)."""
+    wn_range: tuple[float, float] | None = None
+    """Train the w_n-conditioned agent: w_n drawn uniformly from this range per episode and fed to
+    the network (beyond the paper, its future work; issue #11 asks for [0, 0.6]). None: fixed
+    ``w_n``, the paper's way."""
+    env: str = "curiosity"
+    """"curiosity" (policy.env.CuriosityEnv, training mode) or "debug" (policy.train.debug_env, a
+    tiny env with the same spaces where one action is plainly best: for tests)."""
+    n_train_scenes: int = 2000
+    """Training pool size (policy.env.EnvConfig's default: every scene rendered once, then reused)."""
+    max_episode_steps: int = 10_000
+    """Truncation of a training episode (paper: 10,000 action-steps)."""
+    seed: int = 0
+    """The run's seed: network init, every actor's generator and the replay sampler derive from it."""
+
+    # -- the network ------------------------------------------------------------------------------
+    network: str = "paper"
+    """"paper" (Fig. DQN-Fused, 4.3 M parameters), "small" (1.0 M) or "tiny" (tests; see
+    policy.agent.NETWORKS). The issue keeps the paper's shape as the default unless the smaller one
+    wins on validation."""
+
+    # -- acting -----------------------------------------------------------------------------------
+    n_actors: int = 2
+    """Actors (each one env with its own ε). Two: one per core's worth of env work (ours)."""
+    actor_procs: int = 1
+    """Worker processes the actors run in, beside the learner's process; 0 runs them in the
+    learner's process between updates (slower, same results). One: the learner takes one core,
+    the actors and the scene prefetch workers the other (ours; see ``curiosity bench agent``)."""
+    phase_steps: int = 48
+    """Env steps per actor in one phase. A phase: the actors act with the parameters of its start
+    while the learner does ``updates_per_phase`` updates on the replay of its start; both join at
+    its end. Deterministic whatever the processes' speeds, so a run resumes bit-exactly (ours:
+    sized so that both sides take about as long on these cores)."""
+    updates_per_phase: int = 1
+    """Learner updates per phase (ours)."""
+    eps_base: float = 0.4
+    """Per-actor ε_i = eps_base^(1 + eps_alpha·i/(N−1)) (Ape-X: 0.4)."""
+    eps_alpha: float = 3.0
+    """Spread of the per-actor ε (Ape-X: 7 for hundreds of actors; 3 for a few actors, so the
+    greediest of two still explores 2.6 % of the time; ours)."""
+    eps_start: float = 1.0
+    """ε at the start, annealed linearly to each actor's ε_i (Nature DQN: 1.0)."""
+    eps_anneal_steps: int = 20_000
+    """Env steps of that annealing (Nature DQN anneals over 1 M of 50 M frames, 2 %; ours: ~10 % of
+    a two-hour run on these cores)."""
+
+    # -- demonstrations (DQfD) --------------------------------------------------------------------
+    demo_fraction: float = 0.3
+    """Share of episodes played by policy.baselines' heuristic, stored in the replay as
+    demonstrations (DQfD; ours: the budget is thousands of updates, and the heuristic already
+    beats Random 4× in the first minute on platform A)."""
+    demo_fraction_final: float = 0.1
+    """... annealed linearly to this (ours: keep some demonstrations, as DQfD keeps its own)."""
+    demo_anneal_steps: int = 100_000
+    """Env steps of that annealing (ours)."""
+    margin: float = 0.8
+    """Large-margin loss: ``max_a [Q(s, a) + margin·(a ≠ a_E)] − Q(s, a_E)`` (DQfD: 0.8)."""
+    margin_weight: float = 1.0
+    """λ of the large-margin loss on demonstration steps; 0 turns it off (DQfD: λ_2 = 1)."""
+
+    # -- the learner ------------------------------------------------------------------------------
+    batch_size: int = 32
+    """Sequences per update (issue #11: 32; R2D2: 64)."""
+    burn_in: int = 20
+    """Steps unrolled from the stored LSTM state without gradient before the trained part
+    (R2D2: 40 of 80; ours: half as long, as our trained part)."""
+    train_len: int = 40
+    """Trained steps per sequence; also the period between sequence starts, so each step is
+    trained in exactly one sequence (issue #11: 40; R2D2: 40 of 80)."""
+    n_step: int = 5
+    """n of the n-step return (R2D2: 5)."""
+    gamma: float = 0.99
+    """Discount (R2D2: 0.997; ours: a heuristic's winning episode lasts ≈ 110 steps, and
+    1/(1 − γ) = 100 steps keeps the win (R_T = 1) within the horizon)."""
+    lr: float = 2.5e-4
+    """Adam learning rate (R2D2: 1e-4; ours: 2.5× that, Nature DQN's rate, for thousands rather
+    than millions of updates)."""
+    adam_eps: float = 1e-3
+    """Adam ε (R2D2: 1e-3)."""
+    max_grad_norm: float = 10.0
+    """Gradient norm clip (ours; Dueling DQN clips at 10)."""
+    huber_delta: float = 1.0
+    """Huber loss on the TD error (Nature DQN: 1). Chosen over R2D2's value rescaling: the paper's
+    reward is bounded, |R_T| ≤ 1, so returns are of order 1 and need no rescaling."""
+    target_period: int = 100
+    """Updates between target-network copies (R2D2: 2,500; ours: a run has a few thousand
+    updates, so 2,500 would copy it once or twice)."""
+    replay_capacity: int = 1000
+    """Sequences kept (ours: 1,000 sequences of 65 steps are 2.3 GB of views, the most this
+    24 GB machine shared with other work should hold; ≈ 40,000 distinct steps)."""
+    learn_start: int = 64
+    """Sequences in the replay before the first update (ours: two batches)."""
+    priority_exponent: float = 0.9
+    """α of prioritised sequence replay; 0 samples uniformly (R2D2: 0.9)."""
+    importance_exponent: float = 0.6
+    """β of the importance-sampling weights (R2D2: 0.6)."""
+    priority_eta: float = 0.9
+    """Sequence priority η·max|δ| + (1 − η)·mean|δ| (R2D2: 0.9)."""
+    learner_threads: int = 1
+    """Torch threads of the learner (ours: the other core runs the actors; results depend on it,
+    so a resumed run must use the same)."""
+
+    # -- the run ----------------------------------------------------------------------------------
+    steps: int = 200_000
+    """Env steps to train for (ours: about two hours of these cores; see ``curiosity bench agent``)."""
+    eval_every: int = 20_000
+    """Env steps between greedy evaluations on validation scenes (ours)."""
+    eval_scenes: int = 4
+    """Validation scenes of each evaluation, VAL_SEEDS[:eval_scenes] (ours: a few; never
+    evaluation seeds)."""
+    eval_seconds: float = 60.0
+    """Elapsed time per validation episode (ours: the first minute, where the issue's bar is hardest)."""
+    checkpoint_every: int = 10_000
+    """Env steps between checkpoints (ours)."""
+    log_every: int = 1_000
+    """Env steps between lines of the metrics log (ours)."""
+
+    def __post_init__(self) -> None:
+        def check(cond: bool, msg: str) -> None:
+            if not cond:
+                raise ValueError(f"TrainConfig.{msg}")
+
+        check(self.platform in PLATFORMS, f"platform must be one of {sorted(PLATFORMS)}, got {self.platform!r}")
+        check(self.env in ENVS, f"env must be one of {ENVS}, got {self.env!r}")
+        check(self.network in NETWORKS, f"network must be one of {sorted(NETWORKS)}, got {self.network!r}")
+        check(0.0 <= self.w_n <= 1.0, f"w_n must lie in [0, 1], got {self.w_n}")
+        if self.wn_range is not None:
+            lo, hi = self.wn_range
+            check(0.0 <= lo <= hi <= 1.0, f"wn_range must be LO <= HI within [0, 1], got {self.wn_range}")
+        for name in ("n_actors", "phase_steps", "batch_size", "train_len", "n_step", "target_period",
+                     "replay_capacity", "learn_start", "learner_threads", "steps", "eval_every",
+                     "eval_scenes", "checkpoint_every", "log_every", "n_train_scenes", "max_episode_steps"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and value >= 1, f"{name} must be a positive integer, got {value!r}")
+        for name in ("actor_procs", "updates_per_phase", "burn_in", "eps_anneal_steps", "demo_anneal_steps"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and value >= 0, f"{name} must be a non-negative integer, got {value!r}")
+        check(self.actor_procs <= self.n_actors, f"actor_procs ({self.actor_procs}) cannot exceed n_actors ({self.n_actors})")
+        for name in ("eps_base", "eps_start", "demo_fraction", "demo_fraction_final", "gamma", "priority_exponent",
+                     "importance_exponent", "priority_eta"):
+            value = getattr(self, name)
+            check(0.0 <= value <= 1.0, f"{name} must lie in [0, 1], got {value}")
+        for name in ("lr", "adam_eps", "max_grad_norm", "huber_delta", "eval_seconds"):
+            value = getattr(self, name)
+            check(math.isfinite(value) and value > 0, f"{name} must be positive, got {value}")
+        for name in ("eps_alpha", "margin", "margin_weight"):
+            value = getattr(self, name)
+            check(math.isfinite(value) and value >= 0, f"{name} must be non-negative, got {value}")
+        check(self.learn_start >= self.batch_size, f"learn_start ({self.learn_start}) must be at least batch_size "
+              f"({self.batch_size})")
+        check(self.replay_capacity >= self.learn_start, f"replay_capacity ({self.replay_capacity}) must be at least "
+              f"learn_start ({self.learn_start})")
+
+    # -- derived ----------------------------------------------------------------------------------
+    @property
+    def seq_len(self) -> int:
+        """Stored steps per sequence: burn-in, trained part, and the n steps its targets look ahead."""
+        return self.burn_in + self.train_len + self.n_step
+
+    @property
+    def agent_config(self) -> AgentConfig:
+        return network_config(self.network, wn_input=self.wn_range is not None)
+
+    def actor_eps(self, actor: int, env_steps: int) -> float:
+        """Actor ``actor``'s ε after ``env_steps`` env steps (Ape-X's spread, linearly annealed from
+        ``eps_start``)."""
+        n = self.n_actors
+        final = self.eps_base ** (1.0 + self.eps_alpha * actor / (n - 1)) if n > 1 else self.eps_base
+        if self.eps_anneal_steps == 0:
+            return final
+        frac = min(1.0, env_steps / self.eps_anneal_steps)
+        return self.eps_start + frac * (final - self.eps_start)
+
+    def demo_prob(self, env_steps: int) -> float:
+        """Chance that an episode begun after ``env_steps`` env steps is a demonstration."""
+        if self.demo_anneal_steps == 0:
+            return self.demo_fraction_final
+        frac = min(1.0, env_steps / self.demo_anneal_steps)
+        return self.demo_fraction + frac * (self.demo_fraction_final - self.demo_fraction)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> "TrainConfig":
+        d = dict(d)
+        if d.get("wn_range") is not None:
+            d["wn_range"] = tuple(float(v) for v in d["wn_range"])
+        return TrainConfig(**d)

@@ -1,0 +1,151 @@
+"""The learner: double DQN with a target network on recurrent sequences (R2D2), plus DQfD's
+large-margin loss on demonstrations.
+
+One update on a batch of sequences (:mod:`policy.train.sequences` for their layout):
+
+1. **Burn-in**, without gradient, for the online and the target network alike: each sequence's
+   first ``B`` entries are encoded and the LSTM is stepped from the stored state ``(h0, c0)``;
+   padding entries (before the episode began) leave the state as it is, so the unroll starts at
+   the first real entry from exactly the state the actor had there.
+2. **Unroll** the remaining ``T + n`` entries from the burnt-in states: online Q with gradient,
+   target Q without.
+3. **Double-Q n-step target** (van Hasselt et al. 2016): at the bootstrap entry ``boot`` the
+   *online* network picks the action and the *target* network values it,
+   ``y = ret + disc · Q_target(o_boot, argmax_a Q_online(o_boot, a))``.
+4. **Loss**: Huber on ``δ = Q_online(o_p, a_p) − y`` over the trained positions (``mask``), a mean
+   per sequence weighted by the importance weights; plus ``margin_weight`` × the large-margin
+   loss ``max_a [Q(o, a) + margin·(a ≠ a_E)] − Q(o, a_E)`` on demonstration steps (Hester et al.
+   2018). Adam, gradient norm clipped.
+5. **Priorities** ``η·max|δ| + (1 − η)·mean|δ|`` per sequence (R2D2); the target network is
+   copied from the online one every ``target_period`` updates.
+
+Deterministic on the CPU with a fixed number of torch threads, so a resumed run repeats an
+uninterrupted one bit for bit.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from policy.agent import CuriosityNet
+from policy.train.config import TrainConfig
+
+
+def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The LSTM state after the first ``B`` entries, stepped from ``(h0, c0)``; padding skipped."""
+    h = batch["h0"].unsqueeze(0).contiguous()
+    c = batch["c0"].unsqueeze(0).contiguous()
+    if B == 0:
+        return h, c
+    with torch.no_grad():
+        x = net.encode(batch["view"][:, :B], batch["position"][:, :B], batch["wn_steps"][:, :B])
+        for t in range(B):
+            _, (h1, c1) = net.lstm(x[:, t:t + 1], (h, c))
+            keep = batch["valid"][:, t].view(1, -1, 1)
+            h, c = torch.where(keep, h1, h), torch.where(keep, c1, c)
+    return h, c
+
+
+def unroll(net: CuriosityNet, batch: dict, B: int, state) -> torch.Tensor:
+    """Q over entries ``B..L−1`` from ``state``: ``[batch, T + n, actions]``."""
+    x = net.encode(batch["view"][:, B:], batch["position"][:, B:], batch["wn_steps"][:, B:])
+    out, _ = net.lstm(x, state)
+    return net.head(out)
+
+
+def to_tensors(arrays: dict) -> dict:
+    """A replay batch (numpy) as the tensors the learner takes."""
+    batch = {name: torch.from_numpy(np.ascontiguousarray(a)) for name, a in arrays.items()}
+    L = batch["view"].shape[1]
+    batch["wn_steps"] = batch["wn"].float().view(-1, 1).expand(-1, L)
+    return batch
+
+
+def double_q_targets(q: torch.Tensor, q_target: torch.Tensor, boot: torch.Tensor, ret: torch.Tensor,
+                     disc: torch.Tensor) -> torch.Tensor:
+    """``y = ret + disc · Q_target(o_boot, argmax_a Q_online(o_boot, a))``: ``q`` and ``q_target``
+    ``[b, S, A]`` over the unrolled entries, ``boot`` ``[b, T]`` indices into them."""
+    index = boot.unsqueeze(-1).expand(-1, -1, q.shape[-1])
+    best = q.detach().gather(1, index).argmax(-1, keepdim=True)              # the online net picks
+    value = q_target.gather(1, index).gather(2, best).squeeze(-1)            # the target net values
+    return ret + disc * value
+
+
+def margin_loss(q: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor, margin: float) -> torch.Tensor:
+    """DQfD's ``max_a [Q(o, a) + margin·(a ≠ a_E)] − Q(o, a_E)``, averaged where ``mask``."""
+    margins = torch.full_like(q, margin).scatter(2, actions.unsqueeze(-1), 0.0)
+    q_demo = q.gather(2, actions.unsqueeze(-1)).squeeze(-1)
+    j_e = (q + margins).max(-1).values - q_demo
+    return (j_e * mask).sum() / mask.sum().clamp(min=1.0)
+
+
+class Learner:
+    def __init__(self, cfg: TrainConfig):
+        self.cfg = cfg
+        torch.manual_seed(cfg.seed)
+        self.online = CuriosityNet(cfg.agent_config)
+        self.target = copy.deepcopy(self.online)
+        for p in self.target.parameters():
+            p.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
+        self.updates = 0
+
+    def loss(self, batch: dict, weights: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict]:
+        """The update's loss, its per-sequence priorities and figures for the log."""
+        cfg, B, T = self.cfg, self.cfg.burn_in, self.cfg.train_len
+        q = unroll(self.online, batch, B, burn_in(self.online, batch, B))            # [b, T+n, A]
+        with torch.no_grad():
+            q_target = unroll(self.target, batch, B, burn_in(self.target, batch, B))
+            boot = (batch["boot"] - B).clamp(min=0)              # into the unroll (0 where masked)
+            y = double_q_targets(q, q_target, boot, batch["ret"], batch["disc"])
+        actions = batch["action"][:, B:B + T]
+        q_taken = q[:, :T].gather(2, actions.unsqueeze(-1)).squeeze(-1)
+        mask = batch["mask"].float()
+        count = mask.sum(1).clamp(min=1.0)
+        delta = q_taken - y
+        huber = F.huber_loss(q_taken, y, reduction="none", delta=cfg.huber_delta)
+        td_loss = ((huber * mask).sum(1) / count * weights).mean()
+        loss, large_margin = td_loss, torch.zeros(())
+        demo_mask = mask * batch["demo"].float().unsqueeze(1)
+        if cfg.margin_weight > 0 and bool(demo_mask.any()):
+            large_margin = margin_loss(q[:, :T], actions, demo_mask, cfg.margin)
+            loss = loss + cfg.margin_weight * large_margin
+        with torch.no_grad():
+            abs_delta = delta.abs() * mask
+            priorities = cfg.priority_eta * abs_delta.max(1).values + (1 - cfg.priority_eta) * abs_delta.sum(1) / count
+            stats = {"loss": float(loss), "td_loss": float(td_loss), "margin_loss": float(large_margin),
+                     "td_abs": float(abs_delta.sum() / mask.sum().clamp(min=1.0)),
+                     "q_mean": float((q_taken.detach() * mask).sum() / mask.sum().clamp(min=1.0))}
+        return loss, priorities, stats
+
+    def update(self, arrays: dict, weights: np.ndarray) -> tuple[np.ndarray, dict]:
+        """One gradient step on a replay batch; the new priorities and the figures."""
+        batch = to_tensors(arrays)
+        self.online.train()
+        loss, priorities, stats = self.loss(batch, torch.from_numpy(weights))
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        stats["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(self.online.parameters(), self.cfg.max_grad_norm))
+        self.optimizer.step()
+        self.updates += 1
+        if self.updates % self.cfg.target_period == 0:
+            self.target.load_state_dict(self.online.state_dict())
+        return priorities.numpy().astype(np.float64), stats
+
+    def actor_params(self) -> dict[str, np.ndarray]:
+        """The online network's parameters, as the actors load them."""
+        return {k: v.detach().numpy().copy() for k, v in self.online.state_dict().items()}
+
+    # -- checkpoint -------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {"online": self.online.state_dict(), "target": self.target.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "updates": self.updates}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.online.load_state_dict(d["online"])
+        self.target.load_state_dict(d["target"])
+        self.optimizer.load_state_dict(d["optimizer"])
+        self.updates = int(d["updates"])

@@ -1,0 +1,94 @@
+"""Training curves of a run (``curiosity train plot DIR``): ``DIR/training.png`` from ``metrics.jsonl``.
+
+Four panels against env steps: the agent's episode return and win rate (demonstration episodes
+apart, dashed), the learner's losses (TD and large-margin) and mean |δ|, the mean Q of the taken
+actions with ε, and the validation figures (first-minute ITB_t of the agent at each w_n evaluated,
+with Random and the heuristic as flat lines).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def read_metrics(run_dir: Path) -> list[dict]:
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file (a run directory of 'curiosity train' holds one)")
+    records = []
+    for n, line in enumerate(path.read_text().splitlines(), 1):
+        if line.strip():
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{path}:{n}: not a JSON line ({exc})") from exc
+    return records
+
+
+def _series(records, key):
+    x = [r["env_steps"] for r in records if isinstance(r.get(key), (int, float))]
+    y = [r[key] for r in records if isinstance(r.get(key), (int, float))]
+    return np.asarray(x), np.asarray(y, float)
+
+
+def plot_run(run_dir: str | Path, path: str | Path | None = None) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    records = read_metrics(run_dir)
+    train = [r for r in records if r.get("kind") == "train"]
+    evals = [r for r in records if r.get("kind") == "eval"]
+    if not train and not evals:
+        raise ValueError(f"{run_dir / 'metrics.jsonl'}: no training or evaluation records yet")
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), dpi=100, sharex=True)
+    ax = axes[0, 0]
+    for key, style, label in (("agent_return", "-", "return (agent)"), ("demo_return", "--", "return (demo)")):
+        ax.plot(*_series(train, key), style, lw=1.2, label=label)
+    ax2 = ax.twinx()
+    ax2.plot(*_series(train, "agent_win_rate"), color="tab:green", lw=1, label="win rate (agent)")
+    ax2.set_ylim(0, 1)
+    ax2.set_ylabel("win rate")
+    ax.set_ylabel("episode return")
+    ax.legend(loc="upper left", fontsize=8)
+    ax2.legend(loc="lower right", fontsize=8)
+    ax = axes[0, 1]
+    for key in ("td_loss", "margin_loss", "td_abs"):
+        ax.plot(*_series(train, key), lw=1.2, label=key)
+    ax.set_yscale("log")
+    ax.set_ylabel("learner")
+    ax.legend(fontsize=8)
+    ax = axes[1, 0]
+    ax.plot(*_series(train, "q_mean"), lw=1.2, label="mean Q (taken)")
+    ax.set_ylabel("Q")
+    ax2 = ax.twinx()
+    x = [r["env_steps"] for r in train if r.get("eps")]
+    ax2.plot(x, [r["eps"][0] for r in train if r.get("eps")], color="tab:gray", lw=1, label="ε (actor 0)")
+    ax2.set_ylim(0, 1)
+    ax2.set_ylabel("ε")
+    ax.legend(loc="upper left", fontsize=8)
+    ax2.legend(loc="upper right", fontsize=8)
+    ax = axes[1, 1]
+    if evals:
+        x = [r["env_steps"] for r in evals]
+        for key in sorted(k for k in evals[-1] if k.startswith("w_n=") or k == "agent"):
+            y = [r.get(key, {}).get("itb_t_1min", r.get(key, {}).get("return", math.nan)) for r in evals]
+            ax.plot(x, y, "o-", lw=1.2, label=f"agent {key}")
+        for name, style in (("random", ":"), ("heuristic", "--")):
+            if name in evals[-1]:
+                value = evals[-1][name].get("itb_t_1min", evals[-1][name].get("return"))
+                ax.axhline(value, ls=style, color="k", lw=1, label=name)
+        ax.legend(fontsize=8)
+    ax.set_ylabel("validation: ITB_t first minute")
+    for ax in axes[1]:
+        ax.set_xlabel("env steps")
+    fig.suptitle(f"training curves: {run_dir}", fontsize=10)
+    fig.tight_layout()
+    path = Path(path) if path is not None else run_dir / "training.png"
+    fig.savefig(path)
+    plt.close(fig)
+    return path

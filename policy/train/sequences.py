@@ -1,0 +1,167 @@
+"""Cutting an actor's episode into R2D2's fixed-length sequences, with their n-step targets.
+
+An episode is a list of **entries**, one per observation: entry ``p`` holds observation ``o_p``,
+the LSTM state ``s_p`` the actor carried *into* it (the state before ``o_p`` was fed; zeros at
+``p = 0``), and, if the actor acted on it, its action ``a_p``, the reward ``r_p`` and whether that
+step *terminated* the episode (a win). The last entry is the episode's final observation
+(``acted`` False): a truncated episode bootstraps from it, a terminated one never does.
+
+**Sequence** ``k`` trains on positions ``[kT, kT + T)`` (``T = train_len``, so every acted step is
+trained in exactly one sequence) and covers the window ``[kT − B, kT + T + n)`` of ``L = B + T + n``
+entries: ``B = burn_in`` entries before it, unrolled without gradient from the stored state, and
+``n`` after it, which its n-step targets look at. Window entries outside the episode — before
+``p = 0`` (the first sequences' burn-in) and after the final observation — are **padding**
+(``valid`` False, zeros). The stored state is ``s_q`` at ``q = max(kT − B, 0)``, the first real
+entry of the window, so a burn-in that skips the padding starts from exactly what the actor had.
+Sequence ``k`` is emitted as soon as its last window entry exists, or when the episode ends;
+entries no later sequence needs are dropped, so an actor holds at most ``L`` of them.
+
+**n-step target** of trained position ``p`` (precomputed here, it needs no network):
+``ret = Σ_{i<K} γ^i r_{p+i}``, where ``K ≤ n`` stops early at the episode's end, then
+``y = ret + disc · Q_target(o_{p+K}, argmax_a Q_online(o_{p+K}, a))`` with ``disc = γ^K``, or 0
+when the episode terminated within those K steps. ``boot`` is ``p + K`` as an index into the
+window. Positions of the trained part that were not acted on have ``mask`` False.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+VIEW_SHAPE = (84, 84, 5)
+
+
+def sequence_fields(seq_len: int, train_len: int, hidden: int) -> dict[str, tuple[tuple[int, ...], type]]:
+    """Every array of one sequence: name → (shape, dtype). The replay stores exactly these."""
+    L, T = seq_len, train_len
+    return {
+        "view": ((L, *VIEW_SHAPE), np.uint8), "position": ((L, 2), np.float32),
+        "action": ((L,), np.int64), "reward": ((L,), np.float32), "terminal": ((L,), np.bool_),
+        "valid": ((L,), np.bool_), "acted": ((L,), np.bool_),
+        "h0": ((hidden,), np.float32), "c0": ((hidden,), np.float32),
+        "wn": ((), np.float32), "demo": ((), np.bool_),
+        "ret": ((T,), np.float32), "disc": ((T,), np.float32), "boot": ((T,), np.int64), "mask": ((T,), np.bool_),
+        "actor": ((), np.int64), "episode": ((), np.int64), "start": ((), np.int64),
+    }
+
+
+ENTRY_FIELDS = ("view", "position", "h", "c", "action", "reward", "terminal", "acted")
+
+
+class SequenceBuilder:
+    """One actor's episode → sequences (see the module's docstring)."""
+
+    def __init__(self, burn_in: int, train_len: int, n_step: int, gamma: float, hidden: int, actor: int = 0):
+        self.B, self.T, self.n, self.gamma, self.hidden = int(burn_in), int(train_len), int(n_step), float(gamma), int(hidden)
+        self.L = self.B + self.T + self.n
+        self.actor = int(actor)
+        self.fields = sequence_fields(self.L, self.T, self.hidden)
+        self._entries: list[dict] = []
+        self._base = 0          # episode position of _entries[0]
+        self._k = 0             # the next sequence to emit
+        self.episode, self.wn, self.demo = -1, 0.0, False
+        self.open = False
+
+    def begin(self, episode: int, wn: float = 0.0, demo: bool = False) -> None:
+        """Start a new episode (any unfinished one is dropped)."""
+        self._entries, self._base, self._k = [], 0, 0
+        self.episode, self.wn, self.demo, self.open = int(episode), float(wn), bool(demo), True
+
+    def add(self, obs: dict, state: tuple[np.ndarray, np.ndarray], action: int, reward: float,
+            terminal: bool) -> list[dict]:
+        """The actor acted ``action`` on ``obs`` with LSTM state ``state`` carried into it; the
+        sequences this completes."""
+        self._append(obs, state, int(action), float(reward), bool(terminal), True)
+        out = []
+        while self._last >= self._k * self.T + self.T + self.n - 1:
+            out.append(self._emit())
+        return out
+
+    def end(self, final_obs: dict, final_state: tuple[np.ndarray, np.ndarray]) -> list[dict]:
+        """The episode ended on ``final_obs``: every remaining sequence, padded."""
+        self._append(final_obs, final_state, 0, 0.0, False, False)
+        final = self._last
+        out = []
+        while self._k * self.T < final:          # a sequence with at least one acted position
+            out.append(self._emit())
+        self._entries, self.open = [], False
+        return out
+
+    # -- internals --------------------------------------------------------------------------------
+    @property
+    def _last(self) -> int:
+        return self._base + len(self._entries) - 1
+
+    def _append(self, obs, state, action, reward, terminal, acted) -> None:
+        if not self.open:
+            raise RuntimeError("SequenceBuilder: begin() an episode before adding to it")
+        h, c = state
+        self._entries.append({"view": np.asarray(obs["view"], np.uint8), "position": np.asarray(obs["position"], np.float32),
+                              "h": np.asarray(h, np.float32).reshape(self.hidden),
+                              "c": np.asarray(c, np.float32).reshape(self.hidden),
+                              "action": action, "reward": reward, "terminal": terminal, "acted": acted})
+
+    def _entry(self, p: int) -> dict | None:
+        i = p - self._base
+        if p < 0 or i >= len(self._entries):
+            return None
+        if i < 0:
+            raise AssertionError(f"SequenceBuilder: entry {p} was dropped (kept from {self._base})")
+        return self._entries[i]
+
+    def _emit(self) -> dict:
+        k, B, T, n, L = self._k, self.B, self.T, self.n, self.L
+        w0 = k * T - B
+        seq = {name: np.zeros(shape, dtype) for name, (shape, dtype) in self.fields.items()}
+        for i in range(L):
+            e = self._entry(w0 + i)
+            if e is None:
+                continue
+            seq["view"][i], seq["position"][i] = e["view"], e["position"]
+            seq["action"][i], seq["reward"][i], seq["terminal"][i] = e["action"], e["reward"], e["terminal"]
+            seq["valid"][i], seq["acted"][i] = True, e["acted"]
+        first = self._entry(max(w0, 0))
+        seq["h0"], seq["c0"] = first["h"], first["c"]
+        for j in range(T):
+            p = k * T + j
+            e = self._entry(p)
+            if e is None or not e["acted"]:
+                continue
+            ret, disc, K = 0.0, 1.0, 0
+            while K < n:
+                e = self._entry(p + K)
+                if e is None or not e["acted"]:
+                    break
+                ret += disc * e["reward"]
+                disc *= self.gamma
+                K += 1
+                if e["terminal"]:
+                    disc = 0.0
+                    break
+            if self._entry(p + K) is None:           # nothing to bootstrap from (cannot happen for a
+                disc = 0.0                           # sequence emitted by add(); kept as a guard)
+            seq["ret"][j], seq["disc"][j], seq["boot"][j], seq["mask"][j] = ret, disc, B + j + K, True
+        seq["wn"], seq["demo"] = self.wn, self.demo
+        seq["actor"], seq["episode"], seq["start"] = self.actor, self.episode, w0
+        self._k += 1
+        keep_from = self._k * T - B                  # the next window's first position
+        drop = max(0, keep_from - self._base)
+        if drop:
+            self._entries = self._entries[drop:]
+            self._base += drop
+        return seq
+
+    # -- checkpoint -------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        stacked = {name: np.stack([e[name] for e in self._entries]) if self._entries else np.zeros((0,))
+                   for name in ENTRY_FIELDS}
+        return {"entries": stacked, "count": len(self._entries), "base": self._base, "k": self._k,
+                "episode": self.episode, "wn": self.wn, "demo": self.demo, "open": self.open}
+
+    def load_state_dict(self, d: dict) -> None:
+        count = int(d["count"])
+        ent = d["entries"]
+        self._entries = [{"view": np.asarray(ent["view"][i], np.uint8), "position": np.asarray(ent["position"][i], np.float32),
+                          "h": np.asarray(ent["h"][i], np.float32), "c": np.asarray(ent["c"][i], np.float32),
+                          "action": int(ent["action"][i]), "reward": float(ent["reward"][i]),
+                          "terminal": bool(ent["terminal"][i]), "acted": bool(ent["acted"][i])} for i in range(count)]
+        self._base, self._k = int(d["base"]), int(d["k"])
+        self.episode, self.wn, self.demo, self.open = int(d["episode"]), float(d["wn"]), bool(d["demo"]), bool(d["open"])

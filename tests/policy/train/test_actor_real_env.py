@@ -1,0 +1,65 @@
+"""An actor on the real CuriosityEnv, checkpointed in the middle of an episode and restored on a
+fresh env (one without the scene prefetcher), plays on exactly as the original does, into the
+next episode (the restore replays the episode's actions; episodes are cut at 40 steps here);
+and the w_n-conditioned actor's reward is the env's step at the episode's own w_n."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from flight.timing import REQUEST, STAY
+from policy.env import CuriosityEnv, EnvConfig
+from policy.reward import RewardConfig, step_reward
+from policy.train.actors import Actor
+from policy.train.config import TrainConfig
+
+
+def _cfg(**kw):
+    return TrainConfig(**{"network": "tiny", "n_train_scenes": 1, "max_episode_steps": 40, "n_actors": 1, "burn_in": 4, "train_len": 8,
+                          "n_step": 3, "batch_size": 1, "learn_start": 1, "replay_capacity": 4, **kw})
+
+
+def _play(actor, n):
+    seqs, episodes = [], []
+    for _ in range(n):
+        s, e = actor.step(eps=0.5, demo_prob=0.5)
+        seqs += s
+        episodes += [e] if e else []
+    return seqs, episodes
+
+
+def test_actor_resumes_mid_episode_on_the_real_env():
+    cfg = _cfg(wn_range=(0.0, 0.6))
+    original = Actor(cfg, 0)                                                # with its scene prefetcher
+    restored = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=40, prefetch=False)))
+    try:
+        _play(original, 30)
+        state = original.state_dict()
+        assert state["ep"] is not None and len(state["ep"]["actions"]) > 0   # in the middle of an episode
+        restored.load_state_dict(state)
+        restored.net.load_state_dict(original.net.state_dict())            # the phase's parameters
+        np.testing.assert_array_equal(restored.obs["view"], original.obs["view"])
+        a, b = _play(original, 40), _play(restored, 40)
+        assert len(a[0]) == len(b[0]) > 0
+        for x, y in zip(a[0], b[0]):
+            for name in x:
+                np.testing.assert_array_equal(x[name], y[name], err_msg=name)
+        assert a[1] == b[1] and len(a[1]) >= 1                               # a new episode began after
+        assert original.rng.bit_generator.state == restored.rng.bit_generator.state
+    finally:
+        original.close()
+        restored.close()
+
+
+def test_conditioned_reward_is_the_step_at_the_episodes_w_n():
+    env = SimpleNamespace(cfg=EnvConfig(reward=RewardConfig(w_n=0.0)), prefetcher=None)
+    actor = Actor(_cfg(wn_range=(0.0, 0.6)), 0, env=env)
+    actor.ep = {"wn": 0.6, "prev_ap": 0.20}
+    info = {"ap": 0.25, "p0": 0.1, "t_i": 1.205}
+    for action in (REQUEST, STAY):
+        want = step_reward(RewardConfig(w_n=0.6), action=action, ap=0.25, ap_prev=0.20, p0=0.1, t_i_s=1.205).total
+        assert actor._reward(action, reward=-99.0, info=info) == pytest.approx(want)
+    fixed = Actor(_cfg(), 0, env=env)
+    assert fixed._reward(REQUEST, reward=-0.5, info=info) == -0.5           # a fixed-w_n agent: the env's own

@@ -1,0 +1,64 @@
+"""The trained agent as a file: half precision, its card, the w_n-conditioned network run at a
+chosen w_n, and ``curiosity rollout`` taking the card's platform."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from policy.agent import AgentPolicy, CuriosityNet, load_agent, network_config, read_card
+from policy.train.export import export_agent
+
+
+def _obs(seed=0):
+    g = np.random.default_rng(seed)
+    return {"view": g.integers(0, 256, (84, 84, 5), dtype=np.uint8), "position": np.array([0.2, 1.0], np.float32)}
+
+
+def test_half_precision_file_with_card(tmp_path):
+    torch.manual_seed(0)
+    net = CuriosityNet(network_config("small")).eval()
+    full = export_agent(tmp_path / "full.pt", net, {"platform": "B", "w_n": 0.3, "env_steps": 5})
+    half = export_agent(tmp_path / "half.pt", net, {"platform": "B", "w_n": 0.3, "env_steps": 5}, half=True)
+    assert half.stat().st_size < 0.6 * full.stat().st_size
+    loaded, meta = load_agent(half)
+    assert meta == {"platform": "B", "w_n": 0.3, "env_steps": 5}
+    assert all(p.dtype == torch.float32 for p in loaded.parameters())
+    a, b = AgentPolicy(net), AgentPolicy(loaded)
+    a(_obs()), b(_obs())
+    np.testing.assert_allclose(a.q_values, b.q_values, atol=2e-2)
+    assert read_card(half) == {"platform": "B", "w_n": 0.3, "env_steps": 5}
+    (tmp_path / "half.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match=r"half\.json: an agent card must be a JSON object"):
+        read_card(half)
+
+
+def test_conditioned_network_runs_at_the_w_n_it_is_given(tmp_path):
+    torch.manual_seed(1)
+    net = CuriosityNet(network_config("tiny", wn_input=True)).eval()
+    assert net.position_fc.in_features == 3
+    with pytest.raises(ValueError, match="takes w_n as an input"):
+        net(torch.zeros(1, 1, 84, 84, 5, dtype=torch.uint8), torch.zeros(1, 1, 2))
+    q = {}
+    for w in (0.0, 0.6):
+        policy = AgentPolicy(net, w_n=w)
+        policy(_obs())
+        q[w] = policy.q_values
+    assert not np.allclose(q[0.0], q[0.6])
+    path = export_agent(tmp_path / "agent.pt", net, {"platform": "B", "w_n": 0.6, "wn_range": [0.0, 0.6]})
+    assert AgentPolicy.from_checkpoint(path).w_n == 0.6                     # the card's w_n by default
+    assert AgentPolicy.from_checkpoint(path, w_n=0.3).w_n == 0.3
+
+
+def test_rollout_takes_the_cards_platform_and_runs_a_conditioned_agent(tmp_path):
+    from policy.rollout import RolloutConfig, run_rollout
+    torch.manual_seed(2)
+    path = export_agent(tmp_path / "agent.pt", CuriosityNet(network_config("tiny", wn_input=True)),
+                        {"platform": "B", "wn_range": [0.0, 0.6]})
+    summary = run_rollout(RolloutConfig(policy=str(path), platform=None, w_n=0.3, seeds=(0,), seconds=6.0,
+                                        out=tmp_path / "out", progress=False))
+    assert summary["platform"] == "B" and summary["w_n"] == 0.3 and summary["episodes"] == 1
+    trace = json.loads(next((tmp_path / "out").glob("episode_*.json")).read_text())
+    assert trace["t_elapsed_s"][-1] >= 6.0

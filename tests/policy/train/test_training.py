@@ -1,0 +1,126 @@
+"""Whole training runs on the debug env (policy.train.debug_env: CuriosityEnv's spaces, one tiny
+env where action 4 earns 1 and every other action 0): the agent learns to prefer that action; a
+run stopped at a checkpoint and resumed ends exactly where an uninterrupted run does; actors in a
+worker process give the same run as actors in this process; the CLI resumes and plots a run."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from policy.train.checkpoint import load_checkpoint
+from policy.train.config import TrainConfig
+from policy.train.loop import WALL_KEYS, train
+
+
+def tiny(**kw) -> TrainConfig:
+    """A run of seconds: the small network, short sequences, two actors."""
+    base = dict(env="debug", network="tiny", n_actors=2, actor_procs=0, phase_steps=10, batch_size=8,
+                burn_in=4, train_len=8, n_step=3, learn_start=16, replay_capacity=200, target_period=20, lr=1e-3,
+                eps_anneal_steps=300, demo_fraction=0.3, demo_fraction_final=0.3, eval_every=200, eval_scenes=2,
+                checkpoint_every=100, log_every=100, steps=400)
+    return TrainConfig(**{**base, **kw})
+
+
+def metrics(run_dir: Path) -> list[dict]:
+    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
+    return [{k: v for k, v in json.loads(line).items() if k not in WALL_KEYS} for line in lines]
+
+
+def assert_same(a, b, where="state"):
+    if isinstance(a, dict):
+        assert sorted(a) == sorted(b), where
+        for k in a:
+            assert_same(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), where
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    else:
+        assert a == b or (a != a and b != b), f"{where}: {a!r} != {b!r}"
+
+
+def final_state(run_dir: Path) -> tuple[dict, dict]:
+    state, arrays = load_checkpoint(run_dir)
+    state.pop("_dir")
+    for key in ("wall_s", "metrics_bytes"):         # the machine's speed, and the log's length in bytes
+        state["loop"].pop(key)
+    return state, arrays
+
+
+def test_learns_to_prefer_the_best_action(tmp_path):
+    """Pure RL (no demonstrations): after ~90 updates the greedy agent plays action 4 nearly always."""
+    cfg = tiny(demo_fraction=0.0, demo_fraction_final=0.0, steps=1200, eval_every=1200, updates_per_phase=2,
+               phase_steps=12, checkpoint_every=1200)
+    summary = train(cfg, tmp_path / "run", progress=False)
+    assert summary["updates"] >= 80
+    ev = [r for r in metrics(tmp_path / "run") if r["kind"] == "eval"][-1]
+    assert ev["agent"]["best_share"] >= 0.9, ev
+    assert ev["agent"]["return"] > 2 * ev["random"]["return"]
+    from policy.agent import load_agent
+    from policy.train.debug_env import DebugEnv
+    net, _ = load_agent(tmp_path / "run" / "agent.pt")
+    obs, _ = DebugEnv().reset(seed=123)
+    with torch.no_grad():
+        q = net(torch.from_numpy(obs["view"])[None, None], torch.from_numpy(obs["position"])[None, None])[0][0, 0]
+    assert int(q.argmax()) == 4 and float(q[4] - q.topk(2).values[1]) > 0.3
+
+
+def test_resumed_run_continues_bit_exactly(tmp_path):
+    """Stopped at 200 steps (in the middle of episodes; its closing validation is written after the
+    last checkpoint, so the resumed run drops it and redoes it later) and resumed to 400."""
+    whole, halves = tmp_path / "whole", tmp_path / "halves"
+    train(tiny(eval_every=300), whole, progress=False)
+    first = train(tiny(steps=200, eval_every=300), halves, progress=False)
+    assert first["env_steps"] == 200 and first["updates"] > 0
+    mid, _ = load_checkpoint(halves)
+    assert any(a["ep"] is not None and len(a["ep"]["actions"]) > 0 for a in mid["actors"])   # mid-episode
+    assert any(a["ep"] is not None and a["ep"]["demo"] for a in mid["actors"]) or \
+        any(r.get("demo_episodes") for r in metrics(halves))                                  # demonstrations ran
+    assert [r["env_steps"] for r in metrics(halves) if r["kind"] == "eval"] == [200]
+    train(tiny(eval_every=300), halves, resume=True, progress=False)
+    a_state, a_arrays = final_state(whole)
+    b_state, b_arrays = final_state(halves)
+    assert_same(a_state, b_state)
+    assert_same(a_arrays, b_arrays, "replay")
+    assert metrics(whole) == metrics(halves)
+    assert [r["env_steps"] for r in metrics(whole) if r["kind"] == "eval"] == [300, 400]
+
+
+def test_actors_in_a_worker_process_give_the_same_run(tmp_path):
+    train(tiny(steps=200), tmp_path / "here", progress=False)
+    train(tiny(steps=200, actor_procs=1), tmp_path / "worker", progress=False)
+    a_state, a_arrays = final_state(tmp_path / "here")
+    b_state, b_arrays = final_state(tmp_path / "worker")
+    a_state["config"].pop("actor_procs"), b_state["config"].pop("actor_procs")
+    assert_same(a_state, b_state)
+    assert_same(a_arrays, b_arrays, "replay")
+    assert metrics(tmp_path / "here") == metrics(tmp_path / "worker")
+
+
+def test_cli_resumes_and_plots_a_run(tmp_path, capsys):
+    from hil.cli import main
+    run = tmp_path / "run"
+    train(tiny(steps=100), run, progress=False)
+    assert main(["train", "--resume", str(run), "--steps", "200", "--no-progress", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["env_steps"] == 200
+    card = json.loads((run / "agent.json").read_text())
+    assert card["platform"] == "A" and card["env_steps"] == 200 and card["network"] == "tiny"
+    assert main(["train", "plot", str(run)]) == 0 and (run / "training.png").stat().st_size > 10_000
+    assert main(["train", "--resume", str(run), "--network", "paper", "--no-progress"]) == 2
+    assert "network: the checkpoint has 'tiny', this run asks for 'paper'" in capsys.readouterr().err
+    assert main(["train", "--wn", "0"]) == 2                               # a new run needs --platform
+    with pytest.raises(ValueError, match="already holds a training run"):
+        train(tiny(), run, progress=False)
+    shutil.rmtree(run / "checkpoint")
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2    # nothing to resume
+    assert "manifest.json: no such file" in capsys.readouterr().err
