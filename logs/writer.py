@@ -19,6 +19,9 @@ ends with complete chunks (or one partial chunk after them) and a stream read
 last chunk closed. ``close()`` (or leaving the ``with`` block) writes the summary and footer,
 after which any MCAP reader can seek in the file.
 
+Live view: with ``mirror=logs.live.LiveView(port)`` every message written is also published, as
+the same JSON, on a Foxglove WebSocket server (``curiosity fly --foxglove-port``).
+
 Thread safety: the methods may be called from any one thread (the daemon's event loop) while
 the flush thread runs; a lock serialises the two. A write error in the flush thread is raised
 by the next call.
@@ -72,7 +75,7 @@ class MissionLog:
 
     def __init__(self, path: str | Path, *, metadata: Mapping[str, Mapping] | None = None,
                  flush_period_s: float = 0.5, fsync: bool = True, overwrite: bool = False,
-                 chunk_size_bytes: int = 4 << 20) -> None:
+                 chunk_size_bytes: int = 4 << 20, mirror=None) -> None:
         records.check_real("flush_period_s", flush_period_s, lo=0.0, hi=MAX_FLUSH_PERIOD_S)
         if flush_period_s <= 0:
             raise ValueError(f"flush_period_s must be positive, got {flush_period_s!r}")
@@ -91,6 +94,8 @@ class MissionLog:
             self._channel_ids[spec.topic] = self._writer.register_channel(spec.topic, "json", schema_id)
         self.counts = {topic: 0 for topic in CHANNELS}
         """Messages written so far, by topic."""
+        self._mirror = mirror
+        """Also given every message written (``publish(topic, t_ns, data)``): ``logs.live.LiveView``."""
         self._lock = threading.Lock()
         self._dirty = False
         self._closed = False
@@ -129,6 +134,8 @@ class MissionLog:
                                      data=data, sequence=self.counts[topic])
             self.counts[topic] += 1
             self._dirty = True
+        if self._mirror is not None:
+            self._mirror.publish(topic, t_ns, data)
 
     def flush(self) -> None:
         """Close the chunk in progress and hand it to the OS (and the disk, with ``fsync``)."""

@@ -38,6 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--log", default=None, metavar="FILE.mcap", help="write the log here (default out/missions/mission-*.mcap)")
+    p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
+                   help="also serve the log's channels live to Foxglove on ws://127.0.0.1:PORT (0: any free port)")
     p.add_argument("--stats", default=None, metavar="FILE.json",
                    help="write the daemon's own figures (decision latency, annotation round trips, CPU, RSS) here")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object as the last line")
@@ -49,6 +51,7 @@ def build_config(args: argparse.Namespace):
 
     overrides = {"policy": args.policy, "platform": args.platform, "seconds": args.seconds, "url": args.url,
                  "vehicle": args.vehicle, "log_path": args.log, "end_on_win": args.end_on_win,
+                 "foxglove_port": args.foxglove_port,
                  "listen": tuple(args.listen) if args.listen else None,
                  "connect": tuple(args.connect) if args.connect else None}
     if args.connect and not args.listen:

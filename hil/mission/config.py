@@ -85,6 +85,12 @@ class DaemonConfig:
     """[log] dir: where the mission's MCAP file is written (``mission-YYYYmmdd-HHMMSS.mcap``)."""
     log_path: str | None = None
     """[log] path: the exact file to write instead (must not exist)."""
+    foxglove_port: int | None = None
+    """[log] foxglove_port: also serve the log's channels live on this port (Foxglove WebSocket,
+    ``logs.live``); None = no live view."""
+    foxglove_host: str = "127.0.0.1"
+    """[log] foxglove_host: the live view's address (loopback by default: a field laptop reaches it
+    through an SSH tunnel, or set 0.0.0.0 on a trusted link)."""
 
     def __post_init__(self) -> None:
         _check(lambda: check_name(self.vehicle, "vehicle"), "vehicle.name")
@@ -126,6 +132,11 @@ class DaemonConfig:
             raise ConfigError("zenoh: give at least one listen or connect endpoint")
         if not isinstance(self.log_dir, str) or not self.log_dir:
             raise ConfigError(f"log.dir must be a directory path, got {self.log_dir!r}")
+        if self.foxglove_port is not None and (isinstance(self.foxglove_port, bool) or not isinstance(
+                self.foxglove_port, int) or not 0 <= self.foxglove_port <= 65535):
+            raise ConfigError(f"log.foxglove_port must be a port number 0..65535, got {self.foxglove_port!r}")
+        if not isinstance(self.foxglove_host, str) or not self.foxglove_host:
+            raise ConfigError(f"log.foxglove_host must be a host address, got {self.foxglove_host!r}")
         if self.log_path is not None and Path(self.log_path).exists():
             raise ConfigError(f"log.path {self.log_path!r} exists already; a mission never overwrites a log")
 
@@ -154,7 +165,8 @@ _KEYS = {
     ("mission", "request_deadline_s"): "request_deadline_s", ("mission", "operator_wait_s"): "operator_wait_s",
     ("mission", "frame_timeout_s"): "frame_timeout_s", ("mission", "seed"): "seed",
     ("zenoh", "listen"): "listen", ("zenoh", "connect"): "connect",
-    ("log", "dir"): "log_dir", ("log", "path"): "log_path",
+    ("log", "dir"): "log_dir", ("log", "path"): "log_path", ("log", "foxglove_port"): "foxglove_port",
+    ("log", "foxglove_host"): "foxglove_host",
 }
 _TUPLES = ("origin", "listen", "connect")
 

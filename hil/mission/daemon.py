@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import functools
 import logging
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -549,7 +551,16 @@ async def fly(cfg: DaemonConfig, on_step=None, on_daemon=None) -> MissionResult:
         views = await asyncio.get_running_loop().run_in_executor(None, query_views, session, keys)
         metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
                     "versions": installed_versions("curiosity", "torch", "mavsdk", "eclipse-zenoh", "mcap")}
-        with MissionLog(path, metadata=metadata) as mlog:
+        live = None
+        if cfg.foxglove_port is not None:
+            from logs.live import LiveView
+            live = LiveView(cfg.foxglove_port, cfg.foxglove_host)
+            print(f"curiosity fly: live view on ws://{cfg.foxglove_host}:{live.port} (Foxglove WebSocket)",
+                  file=sys.stderr, flush=True)
+        with contextlib.ExitStack() as stack:
+            if live is not None:
+                stack.callback(live.close)
+            mlog = stack.enter_context(MissionLog(path, metadata=metadata, mirror=live))
             notifier = Notifier()
             daemon = Daemon(cfg, session, mlog, views, on_step=on_step, notifier=notifier)
             if on_daemon is not None:

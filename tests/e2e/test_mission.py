@@ -9,6 +9,10 @@ The mission runs in three phases, told apart by what the daemon has logged so fa
 2. a bad operator ("chaos") comes online, sends a malformed reply and a reply to an unknown
    request, lets the first real request time out, answers it late, and leaves;
 3. the automatic operator comes online and answers every request from then on.
+
+During phase 1 a WebSocket client speaking Foxglove's protocol reads the daemon's live view
+(``curiosity fly --foxglove-port``): every channel advertised, messages on /camera/image and
+/policy/step.
 """
 import json
 import math
@@ -23,8 +27,10 @@ from hil.link.keys import VehicleKeys
 from hil.link.payloads import AnnotationReply, decode_request, encode_reply
 from hil.link.session import free_endpoint, open_session
 from logs.reader import read_log
+from logs.schemas import ACTION_NAMES, CHANNELS
 from logs.summary import summarize_file
 from perception.world.seeds import DEMO_SEED
+from tests.logs.foxglove_client import watch
 
 SPEED = 3.0
 SECONDS = 75.0
@@ -87,6 +93,7 @@ def test_a_whole_mission(tmp_path):
     (tmp_path / "daemon.toml").write_text(
         f"[mission]\nseconds = {SECONDS}\noperator_wait_s = 0\nrequest_deadline_s = {DEADLINE_S}\n")
     port, sitl_ep, daemon_ep = _free_udp_port(), free_endpoint(), free_endpoint()
+    live_port = int(free_endpoint().rsplit(":", 1)[1])
     procs: list[ManagedProcess] = []
     try:
         procs.append(start_sitl(tmp_path, SPEED, DEMO_SEED, port, sitl_ep))
@@ -94,7 +101,8 @@ def test_a_whole_mission(tmp_path):
             chaos = Chaos(session)
             daemon = start_daemon(tmp_path, ["--config", str(tmp_path / "daemon.toml"), "--url",
                                              f"udpin://0.0.0.0:{port}", "--listen", daemon_ep, "--connect", sitl_ep,
-                                             "--log", str(log_path), "--stats", str(stats_path)])
+                                             "--log", str(log_path), "--stats", str(stats_path),
+                                             "--foxglove-port", str(live_port)])
             procs.append(daemon)
             pump = threading.Thread(target=daemon.pump, args=(False,), daemon=True)
             pump.start()
@@ -104,6 +112,11 @@ def test_a_whole_mission(tmp_path):
             skipped = [m for _, m in read_log(log_path, topics=("/log",)).messages["/log"]
                        if "no operator online" in m["message"]]
             assert skipped, "the policy never asked while nobody was online"
+            # the live view (Foxglove WebSocket) serves the same channels during the mission
+            advertised, live = watch(f"ws://127.0.0.1:{live_port}", ["/camera/image", "/policy/step"], 60.0,
+                                     until=lambda r: all(r.values()))
+            assert set(advertised) == set(CHANNELS) and all(live.values()), {t: len(m) for t, m in live.items()}
+            assert json.loads(live["/policy/step"][0])["action_name"] in ACTION_NAMES
             # phase 2: a bad operator
             chaos.go_online()
             assert chaos.late_sent.wait(60), "no request reached the chaos operator"
