@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import zenoh
 
+from hil.link.bridge import to_loop
 from hil.link.keys import DEFAULT_VEHICLE, KeyNameError, VehicleKeys
 from hil.link.payloads import (
     AnnotationRequest, Box, Detection, PayloadError, check_box_inside, decode_reply, encode_request,
@@ -270,16 +271,4 @@ class OperatorLink:
 
     def _threadsafe(self, handler: Callable[[zenoh.Sample, float], None]) -> Callable[[zenoh.Sample], None]:
         """A Zenoh callback that stamps the arrival and runs ``handler`` on the loop's thread."""
-        loop = self._loop
-
-        def on_loop(sample: zenoh.Sample, arrived_s: float) -> None:
-            if not self._closed:
-                handler(sample, arrived_s)
-
-        def callback(sample: zenoh.Sample) -> None:
-            try:
-                loop.call_soon_threadsafe(on_loop, sample, loop.time())
-            except RuntimeError:  # the loop is closed: nobody is listening any more
-                pass
-
-        return callback
+        return to_loop(self._loop, handler, lambda: self._closed)
