@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-UNITS = ("curiosity-companion.service", "curiosity-sitl.service", "curiosity-operator.service")
+UNITS = ("curiosity-companion.service", "curiosity-camera.service", "curiosity-sitl.service",
+         "curiosity-operator.service")
 PLACEHOLDER = "/opt/curiosity"
 SOURCE = Path(__file__).resolve().parent.parent / "systemd"
 
@@ -48,6 +49,7 @@ NEXT_STEPS = """next, as root:
   useradd --system --home-dir /var/lib/curiosity --groups dialout,video curiosity
   systemctl daemon-reload
   systemctl enable --now curiosity-companion.service      # the companion computer
+  systemctl enable --now curiosity-camera.service         # its camera (a real one; SITL has its own)
   systemctl enable --now curiosity-sitl.service           # a SITL host (instead of a real autopilot)
   systemctl enable --now curiosity-operator.service       # an operator's box (the automatic operator)
   systemctl status curiosity-companion.service            # READY, then one STATUS line per step"""

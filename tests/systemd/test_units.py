@@ -31,7 +31,7 @@ def test_systemd_analyze_verify_accepts_each_unit(installed, name):
 
 
 @needs_analyze
-@pytest.mark.parametrize("name, most", [("curiosity-companion.service", 2.0),
+@pytest.mark.parametrize("name, most", [("curiosity-companion.service", 2.0), ("curiosity-camera.service", 2.0),
                                         ("curiosity-sitl.service", 2.0), ("curiosity-operator.service", 2.0)])
 def test_the_units_are_hardened(installed, name, most):
     root, _ = installed
