@@ -5,6 +5,8 @@
 set -euo pipefail
 packages=(
   libegl1 libegl-mesa0 libgl1-mesa-dri libgles2   # MuJoCo headless rendering (MUJOCO_GL=egl, Mesa)
+  chromium                                        # the web operator's browser tests (Playwright drives /usr/bin/chromium)
+  systemd                                         # systemd-analyze verify/security in the unit tests
 )
 missing=()
 for p in "${packages[@]}"; do
