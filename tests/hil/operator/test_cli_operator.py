@@ -18,8 +18,13 @@ pytestmark = pytest.mark.timeout(60)
 
 
 @pytest.mark.parametrize("argv,message", [
-    (["operator", "--web"], "not built yet"),
-    (["operator"], "choose an operator: --auto"),
+    (["operator"], "choose an operator: --web"),
+    (["operator", "--web", "--listen", "tcp/127.0.0.1:7447"], "--zenoh-listen"),
+    (["operator", "--web", "--listen", "localhost"], "HOST:PORT"),
+    (["operator", "--web", "--listen", "127.0.0.1:1", "--listen", "127.0.0.1:2"], "at most once"),
+    (["operator", "--web", "--fps", "0"], "frame_rate_hz"),
+    (["operator", "--web", "--name", "a b"], "operator name"),
+    (["operator", "--auto", "--zenoh-listen", "tcp/127.0.0.1:7447"], "--zenoh-listen is for --web"),
     (["operator", "--auto", "--connect", "tcp/localhost"], "endpoint must look like"),
     (["operator", "--auto", "--noise-px", "-2"], "noise_px"),
     (["operator", "--auto", "--vehicle", "a/b"], "vehicle"),
