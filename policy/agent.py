@@ -125,6 +125,13 @@ def network_config(name: str, wn_input: bool = False) -> AgentConfig:
     return AgentConfig(**{**asdict(NETWORKS[name]), "wn_input": bool(wn_input)})
 
 
+def scale_view(view: torch.Tensor) -> torch.Tensor:
+    """uint8 state channels → float32 in [0, 1] (channels last, as the state is). Converting once
+    and scaling in place is twice as fast as the converted copy's scaled copy, and the learner
+    shares one conversion between its online and target networks."""
+    return view.float().mul_(1.0 / 255.0)
+
+
 class CuriosityNet(nn.Module):
     """Recurrent dueling Q-network: ``(view [B, T, N, N, 5] uint8, position [B, T, 2], state)``
     → ``(q [B, T, 6], state)``."""
@@ -149,9 +156,11 @@ class CuriosityNet(nn.Module):
         self.advantage = nn.Linear(cfg.lstm_hidden, cfg.n_actions)
 
     def encode(self, view: torch.Tensor, position: torch.Tensor, wn: torch.Tensor | None = None) -> torch.Tensor:
-        """Everything before the LSTM: ``[B, T, ...]`` inputs → ``[B, T, F]`` features."""
+        """Everything before the LSTM: ``[B, T, ...]`` inputs → ``[B, T, F]`` features. A uint8 view
+        is scaled to [0, 1] here; a float view is taken as scaled already (:func:`scale_view`)."""
         b, t = view.shape[:2]
-        x = view.reshape(b * t, *view.shape[2:]).permute(0, 3, 1, 2).float() * (1.0 / 255.0)
+        x = (view if view.is_floating_point() else scale_view(view)).reshape(b * t, *view.shape[2:])
+        x = x.permute(0, 3, 1, 2)
         for conv in self.convs:
             x = F.relu(conv(x))
         x = F.relu(self.view_fc(x.flatten(1)))

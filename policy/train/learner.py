@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
-from policy.agent import CuriosityNet
+from policy.agent import CuriosityNet, scale_view
 from policy.train.config import TrainConfig
 
 
@@ -41,7 +41,7 @@ def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch
     if B == 0:
         return h, c
     with torch.no_grad():
-        x = net.encode(batch["view"][:, :B], batch["position"][:, :B], batch["wn_steps"][:, :B])
+        x = net.encode(batch["view_burn"], batch["position"][:, :B], batch["wn_steps"][:, :B])
         for t in range(B):
             _, (h1, c1) = net.lstm(x[:, t:t + 1], (h, c))
             keep = batch["valid"][:, t].view(1, -1, 1)
@@ -51,15 +51,19 @@ def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch
 
 def unroll(net: CuriosityNet, batch: dict, B: int, state) -> torch.Tensor:
     """Q over entries ``B..L−1`` from ``state``: ``[batch, T + n, actions]``."""
-    x = net.encode(batch["view"][:, B:], batch["position"][:, B:], batch["wn_steps"][:, B:])
+    x = net.encode(batch["view_rest"], batch["position"][:, B:], batch["wn_steps"][:, B:])
     out, _ = net.lstm(x, state)
     return net.head(out)
 
 
-def to_tensors(arrays: dict) -> dict:
-    """A replay batch (numpy) as the tensors the learner takes."""
+def to_tensors(arrays: dict, burn_in: int) -> dict:
+    """A replay batch (numpy) as the tensors the learner takes. The views are scaled once for both
+    networks, into a contiguous burn-in part and the rest (``view_burn``, ``view_rest``: slicing
+    the whole and reshaping each slice would copy the floats again, four times)."""
     batch = {name: torch.from_numpy(np.ascontiguousarray(a)) for name, a in arrays.items()}
-    L = batch["view"].shape[1]
+    views = batch.pop("view")
+    batch["view_burn"], batch["view_rest"] = scale_view(views[:, :burn_in]), scale_view(views[:, burn_in:])
+    L = views.shape[1]
     batch["wn_steps"] = batch["wn"].float().view(-1, 1).expand(-1, L)
     return batch
 
@@ -123,7 +127,7 @@ class Learner:
 
     def update(self, arrays: dict, weights: np.ndarray) -> tuple[np.ndarray, dict]:
         """One gradient step on a replay batch; the new priorities and the figures."""
-        batch = to_tensors(arrays)
+        batch = to_tensors(arrays, self.cfg.burn_in)
         self.online.train()
         loss, priorities, stats = self.loss(batch, torch.from_numpy(weights))
         self.optimizer.zero_grad(set_to_none=True)

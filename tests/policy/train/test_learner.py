@@ -50,7 +50,7 @@ def test_td_error_of_each_trained_step_uses_its_own_action_and_bootstrap():
     seq["mask"][:] = False
     seq["mask"][j], seq["ret"][j], seq["disc"][j], seq["boot"][j] = True, 0.3, 0.5, B + j + K
     seq["action"][B + j], seq["action"][B + j + 1] = 1, 4
-    batch = to_tensors({k: np.asarray(v)[None] for k, v in seq.items()})
+    batch = to_tensors({k: np.asarray(v)[None] for k, v in seq.items()}, cfg.burn_in)
     _, priorities, _ = learner.loss(batch, torch.ones(1))
     with torch.no_grad():
         q = unroll(learner.online, batch, B, burn_in(learner.online, batch, B))[0]

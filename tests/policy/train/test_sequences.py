@@ -120,7 +120,7 @@ def test_stored_state_and_burn_in_recover_the_actors_q_values():
         r0 = record[(ep, max(w0, 0))]
         np.testing.assert_array_equal(seq["h0"], r0["h"])
         np.testing.assert_array_equal(seq["c0"], r0["c"])
-        batch = to_tensors({k: np.asarray(v)[None] for k, v in seq.items()})
+        batch = to_tensors({k: np.asarray(v)[None] for k, v in seq.items()}, cfg.burn_in)
         with torch.no_grad():
             q = unroll(actor.net, batch, cfg.burn_in, burn_in(actor.net, batch, cfg.burn_in))[0]
         for j in np.flatnonzero(seq["mask"]):
