@@ -55,6 +55,7 @@
     $("none").disabled = !open;
     $("send").textContent = "";
     $("send").append(S.req && S.req.status === "expired" && open ? "Send late " : "Send box ", kbd("Enter"));
+    tick();
     draw();
   }
 
@@ -269,7 +270,9 @@
 
   // --- the countdown ----------------------------------------------------------------------------
 
-  setInterval(() => {
+  setInterval(tick, 100);
+
+  function tick() {
     const r = S.req, clock = $("clock"), bar = $("bar");
     if (!r || r.dismissed || r.status !== "pending") {
       clock.textContent = !r || r.dismissed ? "no request" : r.status === "expired" ? "expired" : "answered";
@@ -281,7 +284,7 @@
     clock.textContent = remaining.toFixed(1) + " s";
     bar.style.width = Math.min(100, 100 * remaining / r.budget) + "%";
     bar.className = remaining < 0.3 * r.budget ? "low" : "";
-  }, 100);
+  }
 
   function expire(id) {
     const r = S.req;
