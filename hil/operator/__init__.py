@@ -1,1 +1,2 @@
-"""Operator clients: ``auto`` (the SITL harness's simulated human); the web operator comes later."""
+"""Operator clients: ``web`` (a person answering in a browser page: ``web``, ``site``, ``page`` and
+``static/``) and ``auto`` (the SITL harness's simulated human)."""
