@@ -72,7 +72,7 @@ def run(args) -> int:
         raise UsageError(f"unexpected argument {str(args.dir)!r} (did you mean 'curiosity train plot DIR'?)")
     from hil.cli.bench import format_table
     from policy.train.config import TrainConfig
-    from policy.train.loop import read_run_config, train
+    from policy.train.loop import json_safe, read_run_config, train
 
     given = {field: getattr(args, dest) for dest, field in FIELDS.items() if getattr(args, dest) is not None}
     if args.resume is not None:
@@ -98,5 +98,5 @@ def run(args) -> int:
                                                       if isinstance(v, float)))
     print(f"run in {out}: agent.pt, best.pt, metrics.jsonl (curiosity train plot {out})")
     if args.json:
-        print(json.dumps(summary, default=float))
+        print(json.dumps(json_safe(summary), default=float))
     return 130 if summary.get("interrupted") else 0

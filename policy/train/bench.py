@@ -10,7 +10,7 @@
   two threads (what one update costs if the learner had both cores).
 * ``train_steps_per_s`` — end-to-end env steps per second of training (policy.train.loop with
   ``TrainConfig``'s defaults: the paper's network, two actors in one worker process, one update
-  per phase of 2 × 48 steps) on the real environment, over ``--phases`` phases, the replay first
+  per phase of 2 × 96 steps) on the real environment, over ``--phases`` phases, the replay first
   filled to ``learn_start`` with synthetic sequences so that every timed phase updates (the
   update's cost does not depend on what the views show); ``train_updates_per_s`` and
   ``learner_busy`` (the share of the time the learner computes; the rest it waits for the actors)

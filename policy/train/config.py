@@ -56,11 +56,14 @@ class TrainConfig:
     """Worker processes the actors run in, beside the learner's process; 0 runs them in the
     learner's process between updates (slower, same results). One: the learner takes one core,
     the actors and the scene prefetch workers the other (ours; see ``curiosity bench agent``)."""
-    phase_steps: int = 48
+    phase_steps: int = 96
     """Env steps per actor in one phase. A phase: the actors act with the parameters of its start
     while the learner does ``updates_per_phase`` updates on the replay of its start; both join at
     its end. Deterministic whatever the processes' speeds, so a run resumes bit-exactly (ours:
-    sized so that both sides take about as long on these cores)."""
+    sized so that both sides take about as long on these cores: one update of the paper's network
+    takes ≈ 5 s on one thread, two actors in one worker step ≈ 35 steps/s; ``curiosity bench
+    agent``'s ``learner_busy`` says which side waits). Each update then trains on 1,280 steps
+    while 192 new ones arrive: every step is replayed ≈ 7 times (Nature DQN: 8)."""
     updates_per_phase: int = 1
     """Learner updates per phase (ours)."""
     eps_base: float = 0.4
@@ -118,8 +121,9 @@ class TrainConfig:
     replay_capacity: int = 1000
     """Sequences kept (ours: 1,000 sequences of 65 steps are 2.3 GB of views, the most this
     24 GB machine shared with other work should hold; ≈ 40,000 distinct steps)."""
-    learn_start: int = 64
-    """Sequences in the replay before the first update (ours: two batches)."""
+    learn_start: int = 32
+    """Sequences in the replay before the first update (ours: one batch, ≈ 1,300 env steps:
+    updates are the scarce resource here)."""
     priority_exponent: float = 0.9
     """α of prioritised sequence replay; 0 samples uniformly (R2D2: 0.9)."""
     importance_exponent: float = 0.6
@@ -132,7 +136,8 @@ class TrainConfig:
 
     # -- the run ----------------------------------------------------------------------------------
     steps: int = 200_000
-    """Env steps to train for (ours: about two hours of these cores; see ``curiosity bench agent``)."""
+    """Env steps to train for, rounded up to whole phases (ours: about two hours of these cores at
+    the rates of ``curiosity bench agent``)."""
     eval_every: int = 20_000
     """Env steps between greedy evaluations on validation scenes (ours)."""
     eval_scenes: int = 4

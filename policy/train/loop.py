@@ -72,14 +72,14 @@ def check_resume_config(cfg: TrainConfig, saved: dict, where: str) -> None:
         raise CheckpointError(f"{where}: the checkpoint is of another run ({'; '.join(diffs)})")
 
 
-def _finite(obj):
+def json_safe(obj):
     """NaN and infinities as null (JSON has no NaN), recursively."""
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_finite(v) for v in obj]
+        return [json_safe(v) for v in obj]
     return obj
 
 
@@ -180,7 +180,7 @@ class Trainer:
 
     def _write(self, record: dict) -> None:
         with open(self.metrics_path, "a") as f:
-            f.write(json.dumps(_finite(record), default=float) + "\n")
+            f.write(json.dumps(json_safe(record), default=float) + "\n")
 
     def _card(self) -> dict:
         cfg, loop = self.cfg, self.loop

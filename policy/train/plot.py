@@ -48,27 +48,27 @@ def plot_run(run_dir: str | Path, path: str | Path | None = None) -> Path:
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), dpi=100, sharex=True)
     ax = axes[0, 0]
     for key, style, label in (("agent_return", "-", "return (agent)"), ("demo_return", "--", "return (demo)")):
-        ax.plot(*_series(train, key), style, lw=1.2, label=label)
+        ax.plot(*_series(train, key), style, marker=".", lw=1.2, label=label)
     ax2 = ax.twinx()
-    ax2.plot(*_series(train, "agent_win_rate"), color="tab:green", lw=1, label="win rate (agent)")
-    ax2.set_ylim(0, 1)
+    ax2.plot(*_series(train, "agent_win_rate"), color="tab:green", marker=".", lw=1, label="win rate (agent)")
+    ax2.set_ylim(0, 1.05)
     ax2.set_ylabel("win rate")
     ax.set_ylabel("episode return")
     ax.legend(loc="upper left", fontsize=8)
     ax2.legend(loc="lower right", fontsize=8)
     ax = axes[0, 1]
     for key in ("td_loss", "margin_loss", "td_abs"):
-        ax.plot(*_series(train, key), lw=1.2, label=key)
+        ax.plot(*_series(train, key), marker=".", lw=1.2, label=key)
     ax.set_yscale("log")
     ax.set_ylabel("learner")
     ax.legend(fontsize=8)
     ax = axes[1, 0]
-    ax.plot(*_series(train, "q_mean"), lw=1.2, label="mean Q (taken)")
+    ax.plot(*_series(train, "q_mean"), marker=".", lw=1.2, label="mean Q (taken)")
     ax.set_ylabel("Q")
     ax2 = ax.twinx()
     x = [r["env_steps"] for r in train if r.get("eps")]
-    ax2.plot(x, [r["eps"][0] for r in train if r.get("eps")], color="tab:gray", lw=1, label="ε (actor 0)")
-    ax2.set_ylim(0, 1)
+    ax2.plot(x, [r["eps"][0] for r in train if r.get("eps")], color="tab:gray", marker=".", lw=1, label="ε (actor 0)")
+    ax2.set_ylim(0, 1.05)
     ax2.set_ylabel("ε")
     ax.legend(loc="upper left", fontsize=8)
     ax2.legend(loc="upper right", fontsize=8)
