@@ -414,7 +414,8 @@ class Daemon:
         self.result.requests_sent += 1
         task = asyncio.create_task(self.link.request(
             frame.jpeg, frame.width_px, frame.height_px, budget_wall_s, frame_stamp_s=frame.stamp_s,
-            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s), name="mission.request")
+            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s, detections=self._detections_px()),
+            name="mission.request")
         await asyncio.sleep(0)
         result = await task
         rid = result.request_id or "none"
@@ -441,6 +442,23 @@ class Daemon:
             return False
         self._note(f"request {rid}: {result.outcome.value}; the mission goes on", "warning")
         return False
+
+    def _detections_px(self) -> list:
+        """The decision's detections at or above the state's threshold, in frame pixels (the
+        operator's page draws them faintly)."""
+        from hil.link.payloads import Box, Detection
+
+        g, (boxes, scores) = self.geometry, self.stepper.last_detections
+        out = []
+        for b, c in zip(boxes, scores):
+            if c < self.trainee.cfg.score_threshold:
+                continue
+            x1, y1, x2, y2 = (float(v) for v in g.box_to_frame(b))
+            x1, y1 = max(0.0, x1), max(0.0, y1)
+            x2, y2 = min(float(g.width_px), x2), min(float(g.height_px), y2)
+            if x2 > x1 and y2 > y1:
+                out.append(Detection(Box(x1, y1, x2, y2), min(1.0, float(c))))
+        return out[:64]
 
     def _log_decision(self, frame: CameraFrame, view: np.ndarray) -> None:
         truth = self.truth.get(frame.stamp_s)

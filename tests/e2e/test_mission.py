@@ -157,3 +157,7 @@ def test_a_whole_mission(tmp_path):
         if t >= auto_from + 1.0:
             assert req.request_id in answered, "a request after the operator came online went unanswered"
     assert len(requests) == len(chaos.requests)
+    # requests carry the trainee's detections (in the frame's pixels) for the operator's page
+    assert any(req.detections for _, req in chaos.requests)
+    for _, req in chaos.requests:
+        assert all(0 <= d.box.x1 < d.box.x2 <= req.width_px and 0.3 <= d.confidence <= 1 for d in req.detections)
