@@ -9,6 +9,9 @@ figure                                meaning
 decision_ms_p50, decision_ms_p99      wall ms from a frame being there for the daemon (its arrival,
                                       or the previous step's end if it came during that step) to the
                                       command it decided on (JPEG decode, view, detections, policy)
+loop_wait/view/decide_compute/         the decision's parts, p50 and p99: the event loop reaching the
+decide_await_ms_p50, _p99             frame, JPEG decode + view, the decision's compute in its thread,
+                                      and its await in all (compute + handing work to the thread)
 frame_age_ms_p50                      how long the step's frame had already waited when the daemon
                                       became free (the camera's rate, not the daemon, sets it)
 annotation_overhead_ms_p50            a request's round trip over Zenoh less the operator's click
@@ -40,6 +43,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=None, help="keep the logs here (default: a temporary folder)")
 
 
+def _parts(parts: list) -> dict:
+    """p50/p99 of each part of the decision latency (the step with the slowest decision, too)."""
+    if not parts:
+        return {}
+    a = np.asarray(parts, float)
+    names = ("loop_wait", "view", "decide_compute", "decide_await")
+    out = {}
+    for i, name in enumerate(names):
+        out[f"{name}_ms_p50"] = float(np.percentile(a[:, i], 50))
+        out[f"{name}_ms_p99"] = float(np.percentile(a[:, i], 99))
+    return out
+
+
 def figures_from(stats: dict, speed: float, click_s: float) -> dict:
     decision = np.asarray(stats["decision_ms"], float)
     overhead = [(t - click_s / speed) * 1e3 for t in stats["annotation_round_trip_s"]]
@@ -49,6 +65,7 @@ def figures_from(stats: dict, speed: float, click_s: float) -> dict:
         "steps": stats["steps"], "requests": stats["requests_sent"], "ap_start": stats["p0"], "ap_end": stats["ap"],
         "decision_ms_p50": float(np.percentile(decision, 50)) if decision.size else None,
         "decision_ms_p99": float(np.percentile(decision, 99)) if decision.size else None,
+        **_parts(stats.get("decision_parts_ms", [])),
         "frame_age_ms_p50": float(np.percentile(stats["frame_age_ms"], 50)) if stats["frame_age_ms"] else None,
         "annotation_overhead_ms_p50": statistics.median(overhead) if overhead else None,
         "mcap_bytes_per_step": size / steps,

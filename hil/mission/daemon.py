@@ -87,6 +87,9 @@ class MissionResult:
     """Wall seconds spent in the MCAP writer's calls (on the log's own thread)."""
     log_errors: int = 0
     """Log calls that failed (logged; the mission went on)."""
+    decision_parts_ms: list[tuple[float, float, float, float]] = field(default_factory=list)
+    """Per step: (waiting for the loop, JPEG decode and view, the decision's compute in its thread,
+    the decision's await in all), wall ms: where a slow decision's time went."""
     frame_age_ms: list[float] = field(default_factory=list)
     """Wall ms a step's frame had waited when the daemon became free to take it (0 if it came later)."""
     cpu_s: float = 0.0
@@ -100,6 +103,7 @@ class MissionResult:
                 "frames_dropped": self.frames_dropped, "rejections": self.rejections,
                 "requests_sent": self.requests_sent, "decision_ms": self.decision_ms,
                 "frame_age_ms": self.frame_age_ms, "log_errors": self.log_errors,
+                "decision_parts_ms": self.decision_parts_ms,
                 "annotation_round_trip_s": self.annotation_round_trip_s, "log_write_s": self.log_write_s,
                 "cpu_s": self.cpu_s, "wall_s": self.wall_s, "peak_rss_mb": self.peak_rss_mb}
 
@@ -172,6 +176,7 @@ class Daemon:
         self._cache = None
         self._t_frame_wall: dict[int, float] = {}
         self._on_step = on_step
+        self._decide_compute_s = 0.0
         self._arrival_seq: int | None = None
         from hil.mission.notify import Notifier
         self.notifier = notifier if notifier is not None else Notifier({})
@@ -339,6 +344,13 @@ class Daemon:
             self._note("camera frames are back: going on")
         return frame
 
+    def _timed_decide(self, view, k, j, online):
+        t0 = time.perf_counter()
+        try:
+            return self.stepper.decide(view, k, j, operator_online=online)
+        finally:
+            self._decide_compute_s = time.perf_counter() - t0
+
     async def _round(self, view: np.ndarray, box) -> None:
         """One training round, padded on the vehicle clock to the profile's t_train."""
         t0 = self.vehicle.vehicle_time_s
@@ -366,10 +378,15 @@ class Daemon:
         arrived_wall = max(arrived_wall, ready_wall)
         for seq in [s for s in self._t_frame_wall if s < frame.seq]:
             del self._t_frame_wall[seq]
+        t_view = self.loop.time()
         view = self._view(frame)
         k, j = v.grid_position()
-        cmd = await self._trainee(st.decide, view, k, j, operator_online=bool(self.link.operators_online()))
-        self.result.decision_ms.append((self.loop.time() - arrived_wall) * 1e3)
+        t_decide = self.loop.time()
+        cmd = await self._trainee(self._timed_decide, view, k, j, bool(self.link.operators_online()))
+        done = self.loop.time()
+        self.result.decision_ms.append((done - arrived_wall) * 1e3)
+        self.result.decision_parts_ms.append(((t_view - arrived_wall) * 1e3, (t_decide - t_view) * 1e3,
+                                              self._decide_compute_s * 1e3, (done - t_decide) * 1e3))
         self._log_decision(frame, view)
         if cmd.note:
             self._note(f"step {st.steps}: {cmd.note}")
