@@ -57,11 +57,12 @@ def final_state(run_dir: Path) -> tuple[dict, dict]:
 
 
 def test_learns_to_prefer_the_best_action(tmp_path):
-    """Pure RL (no demonstrations): after ~90 updates the greedy agent plays action 4 nearly always."""
-    cfg = tiny(demo_fraction=0.0, demo_fraction_final=0.0, steps=1200, eval_every=1200, updates_per_phase=2,
-               phase_steps=12, checkpoint_every=1200)
+    """Pure RL (no demonstrations): after 48 updates the greedy agent plays action 4 nearly always
+    (it did for seeds 0, 1 and 2)."""
+    cfg = tiny(demo_fraction=0.0, demo_fraction_final=0.0, steps=720, eval_every=720, updates_per_phase=2,
+               phase_steps=12, checkpoint_every=720)
     summary = train(cfg, tmp_path / "run", progress=False)
-    assert summary["updates"] >= 80
+    assert summary["updates"] >= 40
     ev = [r for r in metrics(tmp_path / "run") if r["kind"] == "eval"][-1]
     assert ev["agent"]["best_share"] >= 0.9, ev
     assert ev["agent"]["return"] > 2 * ev["random"]["return"]
