@@ -43,7 +43,7 @@ def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch
     with torch.no_grad():
         x = net.encode(batch["view_burn"], batch["position"][:, :B], batch["wn_steps"][:, :B])
         for t in range(B):
-            _, (h1, c1) = net.lstm(x[:, t:t + 1], (h, c))
+            h1, c1 = net.lstm_step(x[:, t], (h, c))
             keep = batch["valid"][:, t].view(1, -1, 1)
             h, c = torch.where(keep, h1, h), torch.where(keep, c1, c)
     return h, c
