@@ -61,9 +61,10 @@ class TrainConfig:
     while the learner does ``updates_per_phase`` updates on the replay of its start; both join at
     its end. Deterministic whatever the processes' speeds, so a run resumes bit-exactly (ours:
     sized so that both sides take about as long on these cores: one update of the paper's network
-    takes ≈ 5 s on one thread, two actors in one worker step ≈ 35 steps/s; ``curiosity bench
-    agent``'s ``learner_busy`` says which side waits). Each update then trains on 1,280 steps
-    while 192 new ones arrive: every step is replayed ≈ 7 times (Nature DQN: 8)."""
+    takes 4.1 s on one thread, 5.5 s beside the actors, and two actors in one worker step ≈ 45
+    steps/s, so the learner still sets the pace (``curiosity bench agent``, 2026-12-16:
+    ``learner_busy`` 0.99). Each update then trains on 1,280 steps while 192 new ones arrive:
+    every step is replayed ≈ 7 times (Nature DQN: 8)."""
     updates_per_phase: int = 1
     """Learner updates per phase (ours)."""
     eps_base: float = 0.4
@@ -136,8 +137,9 @@ class TrainConfig:
 
     # -- the run ----------------------------------------------------------------------------------
     steps: int = 200_000
-    """Env steps to train for, rounded up to whole phases (ours: about two hours of these cores at
-    the rates of ``curiosity bench agent``)."""
+    """Env steps to train for, rounded up to whole phases (ours: ≈ 1.6 h of these cores at the
+    35 env steps/s that ``curiosity bench agent`` measured with the paper's network, ≈ 1,040
+    updates; validations and checkpoints add a few minutes)."""
     eval_every: int = 20_000
     """Env steps between greedy evaluations on validation scenes (ours)."""
     eval_scenes: int = 4
