@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
     p.add_argument("--actor-procs", type=int, default=None,
                    help="worker processes for the actors; 0 runs them in this process (default 1)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between validations (default 20000)")
-    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 10000)")
+    p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 20000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.set_defaults(func=run)

@@ -10,7 +10,9 @@
   and the cached baseline evaluation. Numpy arrays are stored as tensors and come back as arrays.
 * ``replay.npz`` — the replay's filled rows, one uncompressed array per field plus the priorities
   (``np.savez``: zip members carry a CRC-32, checked on reading).
-* ``manifest.json`` — the format, the env steps, and each file's size and sha256.
+* ``manifest.json`` — the format, the env steps, each file's size, and the sha256 of ``state.pt``
+  (the replay is guarded by its zip CRCs instead: hashing a full replay's 2.3 GB took ≈ 12 s on
+  these cores, at each save and each load).
 
 It is written to ``checkpoint.tmp/`` and renamed into place (the previous checkpoint is kept as
 ``checkpoint.old/`` until then), so a crash leaves the last complete checkpoint. Reading checks the
@@ -96,7 +98,8 @@ def save_checkpoint(run_dir: Path, state: dict, replay_arrays: dict[str, np.ndar
     files = {}
     for name in FILES:
         _fsync(tmp / name)
-        files[name] = {"bytes": (tmp / name).stat().st_size, "sha256": _sha256(tmp / name)}
+        files[name] = {"bytes": (tmp / name).stat().st_size}
+    files["state.pt"]["sha256"] = _sha256(tmp / "state.pt")
     manifest = {"format": FORMAT, "version": VERSION, "env_steps": int(env_steps), "files": files}
     (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1))
     _fsync(tmp / "manifest.json")
@@ -144,7 +147,7 @@ def load_checkpoint(run_dir: Path) -> tuple[dict, dict[str, np.ndarray]]:
         if size != want.get("bytes"):
             raise CheckpointError(f"{path}: {size} bytes, the manifest says {want.get('bytes')} (truncated or "
                                   f"overwritten)")
-        if _sha256(path) != want.get("sha256"):
+        if "sha256" in want and _sha256(path) != want["sha256"]:
             raise CheckpointError(f"{path}: contents do not match the manifest's sha256 (the file is damaged)")
     path = ck / "state.pt"
     state = read_checked(path, FORMAT, VERSION, CheckpointError, "curiosity training state",

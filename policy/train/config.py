@@ -147,8 +147,9 @@ class TrainConfig:
     evaluation seeds)."""
     eval_seconds: float = 60.0
     """Elapsed time per validation episode (ours: the first minute, where the issue's bar is hardest)."""
-    checkpoint_every: int = 10_000
-    """Env steps between checkpoints (ours)."""
+    checkpoint_every: int = 20_000
+    """Env steps between checkpoints (ours: a full replay's checkpoint takes ≈ 12 s to write, 2 %
+    of the ≈ 10 minutes these steps take; a Ctrl-C also checkpoints)."""
     log_every: int = 1_000
     """Env steps between lines of the metrics log (ours)."""
 

@@ -35,7 +35,8 @@ def _rehash(run, name):
     manifest_path = run / "checkpoint" / "manifest.json"
     manifest = json.loads(manifest_path.read_text())
     data = (run / "checkpoint" / name).read_bytes()
-    manifest["files"][name] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    manifest["files"][name] = {"bytes": len(data), **({"sha256": hashlib.sha256(data).hexdigest()}
+                                                      if name == "state.pt" else {})}
     manifest_path.write_text(json.dumps(manifest))
 
 
@@ -69,6 +70,15 @@ def test_damaged_file(copy):
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
     with pytest.raises(CheckpointError, match=r"state\.pt: contents do not match the manifest's sha256"):
+        load_checkpoint(copy)
+
+
+def test_damaged_replay(copy):
+    path = copy / "checkpoint" / "replay.npz"
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF                          # inside the views' data: the zip CRC catches it
+    path.write_bytes(bytes(data))
+    with pytest.raises(CheckpointError, match=r"replay\.npz: corrupt or unreadable \(BadZipFile: Bad CRC-32"):
         load_checkpoint(copy)
 
 
