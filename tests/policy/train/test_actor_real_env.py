@@ -36,6 +36,8 @@ def test_actor_resumes_mid_episode_on_the_real_env():
     restored = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=40, prefetch=False)))
     try:
         _play(original, 30)
+        while original.ep is None:                                          # just ended: into the next one
+            _play(original, 1)
         state = original.state_dict()
         assert state["ep"] is not None and len(state["ep"]["actions"]) > 0   # in the middle of an episode
         restored.load_state_dict(state)
