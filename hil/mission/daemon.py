@@ -20,7 +20,7 @@ the profile's t_train; a move flies ``goto_grid`` while the round runs and the t
 frames that arrive; a request publishes the frame and awaits the first valid reply (deadline in
 vehicle seconds, turned into wall seconds by the measured clock rate). ``t_i`` is the vehicle
 clock from the daemon being free for the step (after a move, that includes waiting for a frame
-taken at the new grid point) to the command's end; the AP scoring after a step (a SITL
+taken at the new grid point) to the command's end; the AP scoring after a step that trained (a SITL
 measurement, not part of flying) is left out of it.
 
 **Faults.** No frame for ``frame_timeout_s``: hold, log, and go on when frames return (give up
@@ -174,7 +174,6 @@ class Daemon:
         self.geometry: FrameGeometry | None = None
         self.vehicle = None
         self._cache = None
-        self._t_frame_wall: dict[int, float] = {}
         self._on_step = on_step
         self._decide_compute_s = 0.0
         self._arrival_seq: int | None = None
@@ -202,7 +201,6 @@ class Daemon:
     # -- logging (loop thread) -------------------------------------------------------------------
     def _log_frame(self, frame: CameraFrame) -> None:
         t_ns = _ns(frame.stamp_s)
-        self._t_frame_wall[frame.seq] = self.loop.time()
         self.mlog.camera_image(t_ns, jpeg=frame.jpeg)
         w, x, y, z = frame.orientation_wxyz
         self.mlog.transform(t_ns, parent_frame="disk", child_frame="camera",
@@ -372,12 +370,10 @@ class Daemon:
     async def _step(self, frame: CameraFrame, ready_wall: float, t0: float) -> StepRecord:
         """One action-step on ``frame``; ``t0`` is the vehicle time the daemon became free for it
         (so t_i holds any wait for a fresh frame after a move)."""
-        v, st, cfg = self.vehicle, self.stepper, self.cfg
-        arrived_wall = self._t_frame_wall.pop(frame.seq, self.loop.time())
+        v, st = self.vehicle, self.stepper
+        arrived_wall = self.frames.taken_arrival_wall_s
         self.result.frame_age_ms.append(max(0.0, ready_wall - arrived_wall) * 1e3)
         arrived_wall = max(arrived_wall, ready_wall)
-        for seq in [s for s in self._t_frame_wall if s < frame.seq]:
-            del self._t_frame_wall[seq]
         t_view = self.loop.time()
         view = self._view(frame)
         k, j = v.grid_position()
@@ -415,7 +411,7 @@ class Daemon:
                 trained = True
             seq = await self._follow(seq)
         t_i = max(0.0, v.vehicle_time_s - t0)
-        ap = await self._trainee(self._score)
+        ap = await self._trainee(self._score) if trained else st.ap    # the weights changed only if a round ran
         rec = st.finish(cmd, t_i_s=t_i, ap=ap, trained=trained, annotated=annotated, asked=asked)
         self.mlog.policy_step(self._now_ns(), index=rec.index, action=rec.action, t_i_s=rec.t_i_s,
                               t_model_s=rec.t_model_s, t_elapsed_s=rec.t_elapsed_s, ap=rec.ap, p0=rec.p0,
@@ -429,12 +425,9 @@ class Daemon:
         budget_wall_s = cfg.request_deadline_s / self.rate.rate
         sent_ns = self._now_ns()
         self.result.requests_sent += 1
-        task = asyncio.create_task(self.link.request(
+        result = await self.link.request(
             frame.jpeg, frame.width_px, frame.height_px, budget_wall_s, frame_stamp_s=frame.stamp_s,
-            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s, detections=self._detections_px()),
-            name="mission.request")
-        await asyncio.sleep(0)
-        result = await task
+            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s, detections=self._detections_px())
         rid = result.request_id or "none"
         if result.request_id is not None:
             self.mlog.annotation_request(sent_ns, request_id=rid, deadline_ns=sent_ns + _ns(cfg.request_deadline_s),

@@ -42,6 +42,9 @@ class FrameFeed:
         self.bad = 0
         """Payloads that did not decode."""
         self.last_arrival_wall_s: float | None = None
+        """Loop time the newest frame arrived."""
+        self.taken_arrival_wall_s: float | None = None
+        """Loop time the frame last handed out by :meth:`take` / :meth:`next` arrived."""
         self._sub = session.declare_subscriber(key, self._callback)
 
     def _callback(self, sample: zenoh.Sample) -> None:
@@ -75,6 +78,7 @@ class FrameFeed:
         if self._newest is not None and not self._newest_used:
             self._newest_used = True
             self.used += 1
+            self.taken_arrival_wall_s = self.last_arrival_wall_s
         return self._newest
 
     async def next(self, after_seq: int | None, timeout_s: float) -> CameraFrame | None:

@@ -45,8 +45,6 @@ from perception.tracker import Tracker
 from policy.reward import RewardConfig, step_reward
 from policy.state import draw_state, position_vector
 
-KINDS = ("train", "idle", "ask", "move")
-
 
 def neighbour(disk: DiskConfig, k: int, j: int, action: int) -> tuple[int, int] | None:
     """The grid point a move reaches from ``(k, j)``; None when the disk's edge blocks it.
@@ -136,14 +134,12 @@ class MissionStepper:
         self.clicks = 0
         self.t_elapsed_s = 0.0
         self.last_detections: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 4), np.float32), np.zeros(0, np.float32))
-        self._view: np.ndarray | None = None
 
     # -- before a step -------------------------------------------------------------------------
     def observe(self, view: np.ndarray, k: int, j: int) -> dict:
         """The environment's observation of ``view`` at grid point ``(k, j)`` (detections included)."""
         boxes, scores = self.trainee.detect(view)
         self.last_detections = (boxes, scores)
-        self._view = view
         state = draw_state(view, self.track_box, boxes, scores)
         position = position_vector(self.disk.alpha_deg(j), self.disk.radius_m(k), self.disk.r_max_m)
         return {"view": state, "position": position}

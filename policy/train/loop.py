@@ -30,7 +30,6 @@ import math
 import signal
 import threading
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
