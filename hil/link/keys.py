@@ -7,7 +7,7 @@
 | ``curiosity/{vehicle}/sim/views``      | SITL camera only (a queryable) | npz: the scene's disk views and boxes (``hil.link.views``) |
 | ``curiosity/{vehicle}/annotation/request`` | daemon           | JSON header + JPEG               |
 | ``curiosity/{vehicle}/annotation/reply``   | operators        | JSON: request id, box or none    |
-| ``curiosity/{vehicle}/status``         | daemon               | (reserved for the daemon)        |
+| ``curiosity/{vehicle}/status``         | daemon               | JSON: phase, step, AP, cell (``hil.link.status``) |
 | ``curiosity/{vehicle}/operator/{name}``| operators            | liveliness token, no payload     |
 
 Vehicle and operator names are single key chunks: 1 to 64 characters of ``A-Z a-z 0-9 _ - .``,

@@ -35,6 +35,7 @@ import asyncio
 import concurrent.futures
 import contextlib
 import functools
+import itertools
 import logging
 import sys
 import time
@@ -43,8 +44,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import zenoh
 
-from flight.timing import PLATFORMS, TimingConfig
+from flight.timing import ACTION_NAMES, PLATFORMS, TimingConfig
 from hil.link.frame import CameraFrame
 from hil.link.keys import VehicleKeys
 from hil.link.operator_link import Outcome, OperatorLink, Rejection
@@ -179,6 +181,9 @@ class Daemon:
         self._arrival_seq: int | None = None
         from hil.mission.notify import Notifier
         self.notifier = notifier if notifier is not None else Notifier({})
+        self._status_pub = session.declare_publisher(self.keys.status, encoding=zenoh.Encoding.APPLICATION_JSON,
+                                                     congestion_control=zenoh.CongestionControl.DROP)
+        self._phase, self._status_text, self._status_failed = "starting", "", False
         self._stop = asyncio.Event()
         self._stop_reason = ""
 
@@ -223,13 +228,54 @@ class Daemon:
         self.mlog.log(self._now_ns(), message, level=level, name="hil.mission")
 
     async def _log_vehicle(self) -> None:
-        while True:
+        for tick in itertools.count():
             p = self.vehicle.position
             if p is not None:
                 self.mlog.vehicle_location(self._now_ns(), lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
                                            alt_m=p.absolute_altitude_m)
             self.rate.sample(self.loop.time(), self.vehicle.vehicle_time_s)
+            if tick % 2:
+                self._publish_status()
             await asyncio.sleep(0.5)
+
+    # -- status: systemd's STATUS= line and the Zenoh ``status`` the operators' pages show ----------
+    def _say(self, phase: str, text: str, ready: bool = False) -> None:
+        self._phase, self._status_text = phase, text
+        if ready:
+            self.notifier.ready(text)
+        else:
+            self.notifier.status(text)
+        self._publish_status()
+
+    def _publish_status(self) -> None:
+        """Put the daemon's status on Zenoh; a failure is logged once and never stops the mission."""
+        from hil.link.status import VehicleStatus, encode_status
+
+        st, v, disk = self.stepper, self.vehicle, self.views.disk
+        last = self.result.steps[-1] if self.result.steps else None
+        mode = None if v is None else v.flight_mode
+        try:
+            cell = (last.orbit, last.angle) if last is not None else None
+            if v is not None and v.in_air and v.frame is not None:
+                cell = v.grid_position()      # where it is now (between grid points: the nearest)
+            scored = self._phase != "starting"
+            ap = st.ap if scored and st.ap == st.ap else None
+            status = VehicleStatus(
+                vehicle=self.cfg.vehicle, phase=self._phase, text=self._status_text,
+                flight_mode=None if mode is None else str(getattr(mode, "name", mode))[:32],
+                armed=bool(v is not None and v.armed), step=st.steps,
+                action=None if last is None else ACTION_NAMES[last.action],
+                orbit=None if cell is None else int(cell[0]), angle=None if cell is None else int(cell[1]),
+                n_orbits=disk.n_orbits, n_angles=disk.n_angles,
+                ap=None if ap is None else min(1.0, max(0.0, float(ap))),
+                p0=None if ap is None else min(1.0, max(0.0, float(st.p0))),
+                clicks=st.clicks, t_elapsed_s=max(0.0, st.t_elapsed_s),
+                mission_s=self.cfg.seconds, operators=tuple(sorted(self.link.operators_online())))
+            self._status_pub.put(encode_status(status))
+        except Exception as exc:  # noqa: BLE001 - a status is for people; the mission flies on
+            if not self._status_failed:
+                self._status_failed = True
+                self._note(f"could not publish the status ({type(exc).__name__}: {exc}); flying on", "warning")
 
     # -- the mission -------------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
@@ -251,11 +297,11 @@ class Daemon:
         t_wall0, cpu0 = time.perf_counter(), time.process_time()
         beats = (asyncio.create_task(self._beat(), name="mission.watchdog")
                  if self.notifier.watchdog_s else None)
-        self.notifier.status("scoring the base trainee on the scene's views")
+        self._say("starting", "scoring the base trainee on the scene's views")
         self._cache = await self._trainee(self.trainee.prepare_views, self.views.rgb)
         self.stepper.p0 = self.stepper.ap = res.p0 = res.ap = await self._trainee(self._score)
         self._note(f"scene {self.views.scene_seed}: P_0 = {res.p0:.3f} over {self.views.n_views} views")
-        self.notifier.status("connecting to the autopilot")
+        self._say("connecting", "connecting to the autopilot")
         await vehicle.connect()
         await vehicle.wait_healthy()
         if cfg.origin is None:
@@ -263,19 +309,21 @@ class Daemon:
             vehicle.place_disk(*default_disk_origin(*vehicle.home, self.views.disk))
         else:
             vehicle.place_disk(*cfg.origin)
-        self.notifier.ready(f"ready: scene {self.views.scene_seed}, P_0 {res.p0:.3f}, waiting for an operator")
+        self._say("waiting", f"ready: scene {self.views.scene_seed}, P_0 {res.p0:.3f}, waiting for an operator",
+                  ready=True)
         logger = asyncio.create_task(self._log_vehicle(), name="mission.log.vehicle")
         try:
             if not await self.link.wait_for_operator(cfg.operator_wait_s):
                 self._note(f"no operator online after {cfg.operator_wait_s:g} s: flying, asking nobody", "warning")
             if not self._stop.is_set():
-                self.notifier.status("taking off")
+                self._say("taking_off", "taking off")
                 await vehicle.arm()
                 await vehicle.takeoff(self.views.disk.h_m)
                 k0, j0 = self.views.disk.n_orbits - 1, 0
                 await vehicle.goto_grid(k0, j0)
                 self._note(f"on the disk at grid point ({k0}, {j0}); mission of {cfg.seconds:g} s, "
                            f"policy {cfg.policy}, platform {cfg.platform}")
+                self._say("flying", f"on the disk at ({k0}, {j0}); policy {cfg.policy}, platform {cfg.platform}")
                 decisions = asyncio.create_task(self._steps(), name="mission.decisions")
                 await decisions
             if self._stop.is_set():
@@ -285,14 +333,16 @@ class Daemon:
                 if vehicle.armed:
                     landing = "land" if self._stop.is_set() and cfg.on_stop == "land" else "return"
                     self._note("landing here" if landing == "land" else "returning home")
-                    self.notifier.status("landing" if landing == "land" else "returning home")
+                    self._say(*(("landing", "landing") if landing == "land" else ("returning", "returning home")))
                     if landing == "land":
                         await vehicle.land(wait=True)
                     else:
                         await vehicle.return_to_launch(wait=True)
                     self._note("landed and disarmed")
             finally:
-                self.notifier.stopping("landed; closing the log")
+                self._phase, self._status_text = "landed", "landed; closing the log"
+                self._publish_status()
+                self.notifier.stopping(self._status_text)
                 for task in (logger, beats):
                     if task is not None:
                         task.cancel()
@@ -318,7 +368,7 @@ class Daemon:
                 raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
             rec = await self._step(frame, ready_wall, ready_vehicle_s)
             res.steps.append(rec)
-            self.notifier.status(f"step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); AP {rec.ap:.3f} "
+            self._say("flying", f"step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); AP {rec.ap:.3f} "
                                  f"(P_0 {rec.p0:.3f}); {rec.clicks} clicks; {rec.t_elapsed_s:.0f} of {cfg.seconds:g} s")
             if self._on_step is not None:
                 self._on_step(rec)
@@ -336,6 +386,7 @@ class Daemon:
         if frame is not None:
             return frame
         self._note(f"no camera frame for {self.cfg.frame_timeout_s:g} s: holding", "warning")
+        self._say("holding", f"holding: no camera frame for {self.cfg.frame_timeout_s:g} s")
         await self.vehicle.hold()
         frame = await self.frames.next(after_seq, LOST_CAMERA_GIVE_UP_S)
         if frame is not None:
@@ -423,6 +474,8 @@ class Daemon:
         """A request on ``frame``; True when it came back with a box the trainee trained on."""
         cfg, st = self.cfg, self.stepper
         budget_wall_s = cfg.request_deadline_s / self.rate.rate
+        self._say("flying", f"step {st.steps}: asking {', '.join(sorted(self.link.operators_online())) or 'nobody'} "
+                            f"for a box ({cfg.request_deadline_s:g} s)")
         sent_ns = self._now_ns()
         self.result.requests_sent += 1
         result = await self.link.request(
@@ -485,6 +538,7 @@ class Daemon:
     def close(self) -> None:
         for part in (self.link, self.frames, self.truth):
             part.close()
+        self._status_pub.undeclare()
         self._trainee_exec.shutdown(wait=True)
         self._tracker_exec.shutdown(wait=True)
         self.mlog.drain()

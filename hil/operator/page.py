@@ -16,7 +16,8 @@ The operator's name is the server's (``--name``), never the page's. Anything els
 operator has seen: counts, recent requests and who answered them, operators online), ``answered``
 (a request got its first valid reply: ``by`` whom, ``box``, ``here`` when this operator sent it,
 ``mine`` when this page did), ``expired`` (no valid reply seen before the deadline), ``sent`` (the
-page's reply went out; ``late`` when past the deadline: the daemon will refuse it), ``error``.
+page's reply went out; ``late`` when past the deadline: the daemon will refuse it), ``status`` (the
+daemon's latest :class:`hil.link.status.VehicleStatus`, its fields as they are), ``error``.
 
 **Server → page**, binary: a u32 little-endian length, that many bytes of JSON header, then a JPEG.
 The header's ``type`` is ``request`` (request id, frame size, ``budget_s``, ``remaining_s`` at
@@ -97,6 +98,15 @@ def hello(operator: str, vehicle: str, disk: DiskConfig = DEFAULT_DISK) -> str:
     return text("hello", version=PAGE_VERSION, operator=operator, vehicle=vehicle,
                 disk={"orbits": disk.n_orbits, "angles": disk.n_angles, "dr_m": disk.dr_m,
                       "dalpha_deg": disk.dalpha_deg})
+
+
+def status_message(status) -> str:
+    """A validated :class:`hil.link.status.VehicleStatus` for the page."""
+    from dataclasses import asdict
+
+    fields = asdict(status)
+    fields["operators"] = list(status.operators)
+    return text("status", **fields)
 
 
 def box_list(box: Box | None) -> list[float] | None:

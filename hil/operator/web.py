@@ -9,7 +9,9 @@ joins the vehicle's Zenoh link as operator ``name``:
 
 * it subscribes to ``annotation/request`` (shown on every open page with its countdown),
   ``annotation/reply`` (every operator's replies, so each page sees who answered first),
-  ``camera/frame`` (the live view, passed on at ``frame_rate_hz``) and the operators' liveliness;
+  ``camera/frame`` (the live view, passed on at ``frame_rate_hz``), the daemon's ``status``
+  (mode, steps, AP, clicks: :mod:`hil.link.status`, validated, passed on as it comes) and the
+  operators' liveliness;
 * its liveliness token ``curiosity/{vehicle}/operator/{name}`` is declared, after the request
   subscriber, only while at least one page is connected: the daemon asks only while an operator
   is online, and a server nobody looks at is no operator;
@@ -44,6 +46,7 @@ from hil.link.payloads import (
     AnnotationReply, AnnotationRequest, Box, PayloadError, check_box_inside, decode_frame, decode_reply,
     decode_request, encode_reply,
 )
+from hil.link.status import decode_status
 from hil.operator import page
 from hil.operator.site import PageSocket, Site
 
@@ -98,6 +101,7 @@ class WebOperatorStats:
     late_sent: int = 0
     page_errors: int = 0
     frames: int = 0
+    statuses: int = 0
     bad_zenoh: int = 0  # malformed requests, replies or frames seen on Zenoh
 
 
@@ -129,6 +133,7 @@ class WebOperator:
         self._ids = itertools.count(1)
         self._online: set[str] = set()
         self._last_frame: bytes | None = None
+        self._last_status: str | None = None
         self._token = None
         self._server = None
         self._pump: asyncio.Task | None = None
@@ -139,7 +144,8 @@ class WebOperator:
             congestion_control=zenoh.CongestionControl.BLOCK)
         self._frames = session.declare_subscriber(self.keys.camera_frame, zenoh.handlers.RingChannel(1))
         self._subs = [session.declare_subscriber(self.keys.annotation_reply, self._threadsafe(self._on_reply)),
-                      session.declare_subscriber(self.keys.annotation_request, self._threadsafe(self._on_request))]
+                      session.declare_subscriber(self.keys.annotation_request, self._threadsafe(self._on_request)),
+                      session.declare_subscriber(self.keys.status, self._threadsafe(self._on_status))]
         self._presence = session.liveliness().declare_subscriber(
             self.keys.operators, self._threadsafe(self._on_presence), history=True)
 
@@ -206,6 +212,8 @@ class WebOperator:
             client.push(page.request_message(pending.request, pending.deadline_at_s - self._loop.time()))
         if self._last_frame is not None:
             client.push_frame(self._last_frame)
+        if self._last_status is not None:
+            client.push(self._last_status)
         self._set_token()
         self._broadcast(self._state())
         try:
@@ -337,6 +345,19 @@ class WebOperator:
                                   box=page.box_list(reply.box), here=here,
                                   mine=here and seen.sent_by == client.id))
         self._broadcast(self._state())
+
+    def _on_status(self, sample: zenoh.Sample, _arrived_s: float) -> None:
+        try:
+            status = decode_status(sample.payload.to_bytes())
+            if status.vehicle != self.config.vehicle:
+                raise PayloadError("vehicle", f"{status.vehicle!r} is not {self.config.vehicle!r}")
+        except PayloadError as exc:
+            self.stats.bad_zenoh += 1
+            log.warning("web operator: vehicle status rejected: %s", exc)
+            return
+        self.stats.statuses += 1
+        self._last_status = page.status_message(status)
+        self._broadcast(self._last_status)
 
     def _on_presence(self, sample: zenoh.Sample, _arrived_s: float) -> None:
         try:

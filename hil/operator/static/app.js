@@ -19,6 +19,7 @@
     drag: null,
     scale: 1,      // CSS pixels per frame pixel
     pose: null, visited: new Set(),
+    status: null,  // the daemon's latest status (hil/link/status.py)
     last: "",      // how the last request ended, for the live banner
   };
 
@@ -151,6 +152,12 @@
     };
     for (const cell of S.visited) { const [k, j] = cell.split(",").map(Number); sector(k, j, "rgba(48, 213, 255, 0.18)"); }
     if (S.pose) sector(S.pose.cell[0], S.pose.cell[1], "#30d5ff");
+    if (S.status && S.status.orbit !== null) {   // the grid point of the daemon's last step
+      const k = S.status.orbit, j = S.status.angle;
+      const a0 = ((j - 0.5) * g.dalpha_deg - 90) * Math.PI / 180, a1 = ((j + 0.5) * g.dalpha_deg - 90) * Math.PI / 180;
+      dctx.beginPath(); dctx.arc(c, c, (k + 1.5) * unit, a0, a1); dctx.arc(c, c, (k + 0.5) * unit, a1, a0, true);
+      dctx.closePath(); dctx.strokeStyle = "#ffb454"; dctx.lineWidth = 2; dctx.stroke(); dctx.lineWidth = 1;
+    }
     dctx.strokeStyle = "rgba(255, 255, 255, 0.12)";
     for (let k = 0; k <= g.orbits; k++) { dctx.beginPath(); dctx.arc(c, c, (k + 0.5) * unit, 0, 2 * Math.PI); dctx.stroke(); }
     dctx.fillStyle = "rgba(255, 255, 255, 0.45)";
@@ -332,6 +339,10 @@
       S.hello = m;
       $("who").textContent = `${m.operator} · vehicle ${m.vehicle}`;
       drawDisk();
+    } else if (m.type === "status") {
+      S.status = m;
+      renderStatus(m);
+      drawDisk();
     } else if (m.type === "state") {
       S.state = m;
       renderState(m);
@@ -354,6 +365,29 @@
     }
   }
 
+  function kv(id, rows) {
+    $(id).replaceChildren(...rows.flatMap(([k, v]) => {
+      const dt = document.createElement("dt"), dd = document.createElement("dd");
+      dt.textContent = k; dd.textContent = v;
+      return [dt, dd];
+    }));
+  }
+
+  function renderStatus(m) {
+    const phase = $("phase");
+    phase.textContent = m.phase.replace("_", " ");
+    phase.className = "phase " + m.phase;
+    $("status-text").textContent = m.text;
+    const ap = (v) => (v === null ? "–" : v.toFixed(3));
+    const min = (s) => `${Math.floor(s / 60)}:${String(Math.floor(s % 60)).padStart(2, "0")}`;
+    kv("vehicle", [["mode", (m.flight_mode || "–") + (m.armed ? " · armed" : "")],
+      ["steps", m.step + (m.action ? ` (last: ${m.action})` : "")],
+      ["AP", `${ap(m.ap)} (start ${ap(m.p0)})`], ["clicks", m.clicks],
+      ["mission", `${min(m.t_elapsed_s)} of ${min(m.mission_s)}`],
+      ["grid point", m.orbit === null ? "–" : `orbit ${m.orbit + 1} · angle ${m.angle}`],
+      ["operators", m.operators.join(", ") || "none"]]);
+  }
+
   function renderState(m) {
     $("online").textContent = "online: " + (m.operators_online.join(", ") || "nobody");
     const conn = $("conn");
@@ -362,12 +396,7 @@
     const s = m.stats, rows = [["requests", s.requests], ["answered here", s.answered_here],
       ["answered elsewhere", s.answered_elsewhere], ["boxes", s.boxes], ["no target", s.no_target],
       ["expired", s.expired], ["sent late", s.late_sent], ["frames", s.frames], ["pages open", m.pages]];
-    const dl = $("stats");
-    dl.replaceChildren(...rows.flatMap(([k, v]) => {
-      const dt = document.createElement("dt"), dd = document.createElement("dd");
-      dt.textContent = k; dd.textContent = v;
-      return [dt, dd];
-    }));
+    kv("stats", rows);
     $("recent").replaceChildren(...m.recent.map((r) => {
       const li = document.createElement("li");
       li.className = r.status;
@@ -405,6 +434,7 @@
                     detections: r.detections.length, shown: showingRequest() && !!r.bitmap };
     },
     get scale() { return S.scale; },
+    get status() { return S.status && { ...S.status }; },
   };
 
   window.addEventListener("resize", refresh);

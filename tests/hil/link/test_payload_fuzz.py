@@ -6,6 +6,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hil.link import payloads as p
+from hil.link import status as vs
 from tests.hil.link.peers import H, W, jpeg
 
 JPEG = jpeg()
@@ -15,9 +16,12 @@ VALID = {
     p.decode_reply: p.encode_reply(p.AnnotationReply("r1", "alice", p.Box(1, 2, 30, 40))),
     p.decode_truth: p.encode_truth(p.SimTruth(1.0, W, H, p.Box(1, 2, 30, 40))),
     p.decode_frame: p.encode_frame(p.CameraFrame(1, 1.0, (0, 0, 30), (1, 0, 0, 0), W, H, JPEG)),
+    vs.decode_status: vs.encode_status(vs.VehicleStatus(
+        "sitl", "flying", "step 3", "OFFBOARD", True, 3, "stay", 5, 0, ap=0.25, p0=0.1, clicks=1,
+        t_elapsed_s=3.5, operators=("alice",))),
 }
 ENCODE = {p.decode_request: p.encode_request, p.decode_reply: p.encode_reply,
-          p.decode_truth: p.encode_truth, p.decode_frame: p.encode_frame}
+          p.decode_truth: p.encode_truth, p.decode_frame: p.encode_frame, vs.decode_status: vs.encode_status}
 DECODERS = st.sampled_from(list(VALID))
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -328,6 +328,33 @@ def test_malformed_socket_input_is_refused_with_an_error_and_never_published():
             conn.close()
 
 
+def test_the_daemons_status_reaches_the_page_and_a_bad_one_does_not(browser):
+    from hil.link.status import VehicleStatus, encode_status
+
+    with rig("alice") as (loop, daemon, link, (op,)):
+        pub = daemon.declare_publisher(KEYS.status)
+        page = open_page(browser, op.url, 1100, 800)
+        good = VehicleStatus("sitl", "flying", "step 7 move", "OFFBOARD", True, 7, "left", 4, 29, ap=0.412,
+                             p0=0.05, clicks=3, t_elapsed_s=75.0, mission_s=300.0, operators=("alice",))
+        pub.put(encode_status(good))
+        wait_text(page, "phase", "flying")
+        wait_text(page, "status-text", "step 7 move")
+        text = page.locator("#vehicle").inner_text().replace("\n", " ").replace("\t", " ")
+        for part in ("OFFBOARD · armed", "7 (last: left)", "0.412 (start 0.050)", "1:15 of 5:00",
+                     "orbit 5 · angle 29", "alice"):
+            assert part in text, (part, text)
+        bad_before = op.stats.bad_zenoh
+        pub.put(json.dumps(json.loads(encode_status(good)) | {"ap": 7.0, "step": 8}).encode())   # AP out of range
+        pub.put(encode_status(VehicleStatus("other", "landed")))                                   # another vehicle
+        assert wait_until(lambda: op.stats.bad_zenoh == bad_before + 2)
+        assert page.evaluate("curiosityOperator.status.step") == 7
+        second = open_page(browser, op.url, 900, 700)   # a page opened later gets the latest status at once
+        wait_text(second, "phase", "flying")
+        assert second.evaluate("curiosityOperator.status.ap") == pytest.approx(0.412)
+        assert page.errors == [] and second.errors == []
+        pub.undeclare()
+
+
 @pytest.mark.slow
 def test_the_page_answers_a_request_during_a_sitl_mission(browser, tmp_path):
     from hil.demo import ManagedProcess, _free_udp_port, start_daemon, start_sitl
@@ -368,6 +395,10 @@ def test_the_page_answers_a_request_during_a_sitl_mission(browser, tmp_path):
                 shutil.copyfile(shot, os.environ["CURIOSITY_OPERATOR_SCREENSHOT"])
             page.keyboard.press("Enter")
             wait_text(page, "banner", "answered by web (you)")
+            page.wait_for_function("() => { const s = curiosityOperator.status; return s && s.phase === 'flying' "
+                                   "&& s.step >= 1 && s.clicks >= 1 && s.ap !== null && s.flight_mode; }", timeout=60_000)
+            status = page.evaluate("curiosityOperator.status")
+            assert status["vehicle"] == "sitl" and status["orbit"] is not None and "web" in status["operators"]
             page.close()                                 # offline: the daemon asks no more
             assert daemon.proc.wait(timeout=240) == 0, (tmp_path / "daemon.log").read_text()[-3000:]
     finally:
