@@ -11,7 +11,10 @@ default), its heading, and the mount's fixed downward pitch ``pitch_down_deg`` (
 the airframe; the heading is the vehicle's). The stamp is then the vehicle clock. Without it
 (a replay, a bench test) the pose is the fixed ``fixed_pose`` and the stamp counts seconds since
 the first frame. The autopilot must offer the camera its own MAVLink link (PX4: a second MAVLink
-instance, or mavlink-router): two MAVSDK clients cannot share one UDP port.
+instance, or mavlink-router): two MAVSDK clients cannot share one UDP port. The SITL vehicle
+takes every address that speaks MAVLink to it as a peer, so beside the daemon on the companion
+port the camera connects with ``--mavsdk udpout://127.0.0.1:LOCAL_PORT`` (the vehicle's own port;
+tests/hil/test_camera_cli.py does so).
 """
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """``curiosity camera --file``: a video made with OpenCV reaches the daemon's frame feed on
 camera/frame (real process, real Zenoh peers on loopback), frames in order with their poses and
-pixels; a missing or unreadable file is a clear error."""
+pixels; with ``--mavsdk`` the poses come from the SITL vehicle's telemetry (a second MAVLink peer
+beside the companion port, over real UDP); a missing or unreadable file is a clear error."""
 import asyncio
 import subprocess
 import sys
@@ -63,6 +64,50 @@ def test_a_video_file_reaches_the_daemons_frame_feed_with_poses(tmp_path):
         assert np.abs(rgb.astype(int) - sent.astype(int)).mean() < 4.0        # two JPEG passes
     view = FrameGeometry(W, H).view(decode_jpeg(got[-1].jpeg))
     assert view.shape == (84, 84, 3)
+
+
+def test_with_mavsdk_the_poses_follow_the_sitl_vehicles_telemetry(tmp_path):
+    """The camera joins the SITL vehicle as a second MAVLink peer (``udpout`` to the vehicle's own
+    port, as a second companion process beside the daemon would through a MAVLink router); the
+    vehicle sits at home, which is r_max due north of the disk origin (hil.sim.placement)."""
+    import pytest
+
+    from flight.geometry import DEFAULT_DISK
+    from hil.demo import ManagedProcess, _free_udp_port
+
+    video = tmp_path / "flight.avi"
+    make_video(video)
+    local, companion = _free_udp_port(), _free_udp_port()
+    sitl = ManagedProcess("sitl", ["sitl", "--speed", "2", "--port", str(companion), "--local-port", str(local),
+                                   "--status-every", "0"], tmp_path, ready="UDP")
+
+    async def main(session, endpoint):
+        got = []
+        feed = FrameFeed(session, VehicleKeys("sitl").camera_frame, on_frame=got.append)
+        proc = await asyncio.create_subprocess_exec(
+            EXE, "camera", "--file", str(video), "--connect", endpoint, "--mavsdk", f"udpout://127.0.0.1:{local}",
+            "--pitch-deg", "25", "--fps", "10", stderr=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE)
+        out, err = await asyncio.wait_for(proc.communicate(), 90)
+        await asyncio.sleep(0.3)
+        feed.close()
+        return proc.returncode, out.decode() + err.decode(), got
+
+    try:
+        with open_listening_session() as (session, endpoint):
+            rc, output, got = asyncio.run(main(session, endpoint))
+    finally:
+        sitl.stop()
+    assert rc == 0, output
+    assert len(got) >= N - 2, output
+    stamps = [f.stamp_s for f in got]
+    assert stamps[0] > 0 and all(b > a for a, b in zip(stamps, stamps[1:]))      # the vehicle's clock
+    assert stamps[-1] - stamps[0] == pytest.approx((len(got) - 1) * 0.1 * 2, rel=0.5)  # 10 fps at speed 2
+    for f in got:
+        east_m, north_m, up_m = f.position_enu_m
+        assert abs(east_m) < 1.0 and abs(north_m - DEFAULT_DISK.r_max_m) < 1.0 and abs(up_m) < 1.0, f.position_enu_m
+        w, x, y, z = f.orientation_wxyz
+        assert abs(w * w + x * x + y * y + z * z - 1.0) < 1e-9
+    assert got[0].orientation_wxyz != got[0].orientation_wxyz[:1] + (0.0, 0.0, 0.0)   # the mount's pitch is in it
 
 
 def test_a_missing_or_unreadable_file_is_a_clear_error(tmp_path):
