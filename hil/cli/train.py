@@ -1,5 +1,5 @@
 """``curiosity train``: train the curiosity agent (recurrent double DQN, policy.train); ``curiosity
-train plot DIR``: its training curves."""
+train plot DIR``: its training curves; ``curiosity train ship DIR --as NAME``: ship its agent."""
 from __future__ import annotations
 
 import argparse
@@ -32,11 +32,20 @@ def add_parser(sub) -> None:
         "bar, evaluates greedily on validation scenes against Random and the heuristic, writes "
         "metrics.jsonl, checkpoints that resume bit-exactly, and agent.pt/best.pt with JSON cards. "
         "Ctrl-C stops at the end of the current phase with a checkpoint. "
-        "'curiosity train plot DIR' draws DIR/training.png from a run's metrics.",
+        "'curiosity train plot DIR' draws DIR/training.png from a run's metrics. 'curiosity train ship DIR "
+        "--as NAME' writes the run's best agent (by validation) in half precision with its card to "
+        "policy/checkpoints/agent_NAME.pt, where curiosity rollout --policy and the daemon take it.",
         epilog="examples: curiosity train --platform A --wn 0 --steps 200000 --out out/train/A_wn0 | "
-               "curiosity train --resume out/train/A_wn0 --steps 300000 | curiosity train plot out/train/A_wn0")
-    p.add_argument("what", nargs="?", choices=["plot"], help="plot: draw the training curves of the run in DIR")
-    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot")
+               "curiosity train --resume out/train/A_wn0 --steps 300000 | curiosity train plot out/train/A_wn0 | "
+               "curiosity train ship out/train/A_wn0 --as A_wn0")
+    p.add_argument("what", nargs="?", choices=["plot", "ship"],
+                   help="plot: draw the training curves of the run in DIR; ship: copy its agent to policy/checkpoints")
+    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot or ship")
+    p.add_argument("--as", dest="ship_as", default=None, metavar="NAME",
+                   help="with ship: the shipped name, policy/checkpoints/agent_NAME.pt (e.g. A_wn0, B_wn0, A_cond)")
+    p.add_argument("--which", choices=["best", "agent"], default="best",
+                   help="with ship: best.pt (the best validation score, the default) or agent.pt (the last)")
+    p.add_argument("--ship-dir", type=Path, default=None, help="with ship: where to write (default policy/checkpoints)")
     p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
                    "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
     p.add_argument("--wn", type=float, default=None, help="w_n, the weight of the annoyance penalty (default 0)")
@@ -67,6 +76,19 @@ def run(args) -> int:
             raise UsageError("train plot needs the run directory: curiosity train plot DIR")
         from policy.train.plot import plot_run
         print(f"training curves in {plot_run(args.dir)}")
+        return 0
+    if args.what == "ship":
+        import re
+
+        from policy.train.export import SHIP_DIR, ship_agent
+        if args.dir is None or not args.ship_as or not re.fullmatch(r"[A-Za-z0-9_.-]{1,40}", args.ship_as):
+            raise UsageError("train ship needs the run directory and a name: curiosity train ship DIR --as A_wn0")
+        try:
+            dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which)
+        except (FileNotFoundError, ValueError) as exc:
+            raise UsageError(str(exc)) from None
+        print(f"shipped {args.dir / (args.which + '.pt')} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "
+              f"precision) with {dest.with_suffix('.json').name}")
         return 0
     if args.dir is not None:
         raise UsageError(f"unexpected argument {str(args.dir)!r} (did you mean 'curiosity train plot DIR'?)")

@@ -5,6 +5,10 @@ stores float16 weights, half the size, for shipping) and the JSON card ``agent.j
 how it was made (platform, w_n or its range, the network, env steps, updates, episodes, wall time,
 the commit) and its latest validation figures. ``curiosity rollout`` takes the card's platform by
 default and a conditioned agent's card names its range.
+
+``ship_agent(run_dir, dest)`` (``curiosity train ship DIR --as NAME``) takes a run's ``best.pt``
+(the best greedy validation score; validation scenes only) or ``agent.pt`` (the last), and writes it
+in half precision with its card into ``policy/checkpoints/``, checking the issue's 10 MB limit.
 """
 from __future__ import annotations
 
@@ -13,7 +17,12 @@ import subprocess
 from pathlib import Path
 
 from logs.files import atomic_write
-from policy.agent import CuriosityNet, card_path, save_agent
+from policy.agent import CuriosityNet, card_path, load_agent, save_agent
+
+SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
+"""Where shipped agents live (``policy/checkpoints/agent_<name>.pt`` with ``agent_<name>.json``)."""
+MAX_SHIPPED_BYTES = 10 * 1024 * 1024
+"""Largest shipped agent file (issue #11)."""
 
 
 def commit() -> str | None:
@@ -36,3 +45,24 @@ def export_agent(path: str | Path, net: CuriosityNet, card: dict, half: bool = F
                half=half)
     atomic_write(card_path(path), (json.dumps(card, indent=1, default=float) + "\n").encode())
     return path
+
+
+def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best") -> Path:
+    """Write run ``run_dir``'s ``which`` agent ("best" or "agent") to ``dest`` in half precision,
+    its card beside it with where it came from; the path written."""
+    if which not in ("best", "agent"):
+        raise ValueError(f"which must be 'best' or 'agent', got {which!r}")
+    run_dir, dest = Path(run_dir), Path(dest)
+    src = run_dir / f"{which}.pt"
+    if not src.exists():
+        raise FileNotFoundError(f"{src} does not exist: is {run_dir} a training run (curiosity train --out DIR)?")
+    net, _ = load_agent(src)
+    card = json.loads(card_path(src).read_text())
+    card["shipped"] = {"from": str(run_dir), "which": which, "half": True, "commit": commit()}
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    export_agent(dest, net, card, half=True)
+    size = dest.stat().st_size
+    if size > MAX_SHIPPED_BYTES:
+        raise ValueError(f"{dest} is {size / 2**20:.1f} MB, more than the {MAX_SHIPPED_BYTES / 2**20:.0f} MB a "
+                         f"shipped agent may have")
+    return dest

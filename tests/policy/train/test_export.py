@@ -62,3 +62,31 @@ def test_rollout_takes_the_cards_platform_and_runs_a_conditioned_agent(tmp_path)
     assert summary["platform"] == "B" and summary["w_n"] == 0.3 and summary["episodes"] == 1
     trace = json.loads(next((tmp_path / "out").glob("episode_*.json")).read_text())
     assert trace["t_elapsed_s"][-1] >= 6.0
+
+
+def test_ship_writes_the_runs_best_agent_in_half_precision_with_where_it_came_from(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    torch.manual_seed(3)
+    run = tmp_path / "run"
+    net = CuriosityNet(network_config("small")).eval()
+    export_agent(run / "best.pt", net, {"platform": "A", "w_n": 0.0, "env_steps": 7, "validation": {"w_n=0": {}}})
+    exe = str(Path(sys.executable).parent / "curiosity")
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "A_wn0", "--ship-dir", str(tmp_path / "ship")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    shipped = tmp_path / "ship" / "agent_A_wn0.pt"
+    card = read_card(shipped)
+    assert card["platform"] == "A" and card["env_steps"] == 7 and card["shipped"]["which"] == "best"
+    assert card["shipped"]["from"] == str(run) and card["shipped"]["half"] is True
+    assert shipped.stat().st_size < 0.6 * (run / "best.pt").stat().st_size       # float16 weights
+    a, b = AgentPolicy(net), AgentPolicy.from_checkpoint(shipped)
+    a(_obs()), b(_obs())
+    np.testing.assert_allclose(a.q_values, b.q_values, atol=2e-2)
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "x", "--which", "agent",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 2 and "agent.pt does not exist" in r.stderr
+    r = subprocess.run([exe, "train", "ship", str(run)], capture_output=True, text=True)
+    assert r.returncode == 2 and "--as A_wn0" in r.stderr
