@@ -17,7 +17,7 @@ import sys
 #: exist yet is simply not offered.
 COMMANDS = (
     "world", "trainee", "rollout", "train", "evaluate",
-    "sitl", "fly", "camera", "operator", "demo", "log", "bench", "service",
+    "sitl", "fly", "camera", "operator", "demo", "log", "bench", "service", "keys",
 )
 
 

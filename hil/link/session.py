@@ -10,6 +10,12 @@ with no router. Endpoints are Zenoh locators such as ``tcp/127.0.0.1:7447``.
 
 Sessions must be closed explicitly (the context manager does it): a process that exits with a
 session still open can hang in Zenoh's runtime at interpreter shutdown.
+
+With a :class:`LinkSecurity` (``--keys DIR`` on the command line) a session speaks TLS only, with
+mutual authentication against the keys directory's CA (:mod:`hil.link.pki`): its ``tcp/``
+endpoints become ``tls/`` ones on the same host and port, ``udp/`` and ``quic/`` are refused, and
+a vehicle-side session also enforces the vehicle's access rules (:mod:`hil.link.acl`, default
+deny). Without one, a session is open to anyone who reaches its endpoints: the loopback demo's case.
 """
 from __future__ import annotations
 
@@ -18,8 +24,14 @@ import json
 import re
 import socket
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import zenoh
+
+from hil.link.acl import vehicle_acl
+from hil.link.keys import DEFAULT_VEHICLE, check_name
+from hil.link.pki import KeysError, identity_files, roster
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where the daemon listens and operators connect by default (Zenoh's own default port)."""
@@ -38,6 +50,58 @@ def check_endpoint(endpoint: str) -> str:
     return endpoint
 
 
+@dataclass(frozen=True)
+class LinkSecurity:
+    """Who a session is, for TLS and access control: the keys directory and an identity in it."""
+
+    dir: Path
+    """The keys directory (``curiosity keys init``): ``ca.pem`` and this identity's pair, at least."""
+    vehicle: str = DEFAULT_VEHICLE
+    """The vehicle whose link this is."""
+    operator: str | None = None
+    """None for the vehicle side (daemon, camera, SITL: enforces the access rules), else an operator name."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dir", Path(self.dir))
+        check_name(self.vehicle, "vehicle")
+        if self.operator is not None:
+            check_name(self.operator, "operator name")
+
+    @property
+    def who(self) -> str:
+        return f"vehicle {self.vehicle}" if self.operator is None else f"operator {self.operator} of {self.vehicle}"
+
+    def files(self) -> tuple[Path, Path, Path]:
+        """``(ca.pem, certificate, key)``, each checked to exist (:class:`KeysError` naming what to copy)."""
+        cert, key = identity_files(self.dir, self.vehicle, self.operator)
+        for path in (self.dir / "ca.pem", cert, key):
+            if not path.is_file():
+                raise KeysError(f"{path} is missing: the {self.who} needs {self.dir / 'ca.pem'}, {cert} and {key} "
+                                f"(make them with: curiosity keys init {self.dir} --vehicle {self.vehicle}"
+                                + (f" --operator {self.operator})" if self.operator else ")"))
+        return self.dir / "ca.pem", cert, key
+
+    def tls(self) -> dict:
+        """The ``transport/link/tls`` section: this identity's pair for listening and connecting, mTLS on."""
+        ca, cert, key = (str(p) for p in self.files())
+        return {"root_ca_certificate": ca, "listen_private_key": key, "listen_certificate": cert,
+                "connect_private_key": key, "connect_certificate": cert, "enable_mtls": True,
+                "verify_name_on_connect": True}
+
+    def acl(self) -> dict | None:
+        """The vehicle side's access rules (operators: those with a certificate in the directory); None for an operator."""
+        return None if self.operator is not None else vehicle_acl(self.vehicle, roster(self.dir, self.vehicle))
+
+    def endpoint(self, endpoint: str) -> str:
+        """``endpoint`` as a TLS one: ``tcp/H:P`` becomes ``tls/H:P``; ``udp``/``quic`` are refused."""
+        proto = check_endpoint(endpoint).split("/", 1)[0]
+        if proto == "tcp":
+            return "tls/" + endpoint[4:]
+        if proto != "tls":
+            raise ValueError(f"with keys, endpoints must be tls/HOST:PORT (or tcp/, served as tls/), got {endpoint!r}")
+        return endpoint
+
+
 def free_endpoint(host: str = "127.0.0.1") -> str:
     """A TCP endpoint on a port the OS reports free just now (for tests and the demo).
 
@@ -50,30 +114,40 @@ def free_endpoint(host: str = "127.0.0.1") -> str:
         return f"tcp/{host}:{sock.getsockname()[1]}"
 
 
-def make_config(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> zenoh.Config:
+def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
+                security: LinkSecurity | None = None) -> zenoh.Config:
     """A peer configuration with the given endpoints and multicast scouting off.
 
     With no ``listen`` endpoint the session still listens, on :data:`MESH_ENDPOINT` (an ephemeral
     loopback port): Zenoh peers do not forward for one another, so two peers that both connect to
     the daemon (the SITL camera and the auto operator) only hear each other once gossip has told
-    one how to connect to the other, which needs a listener.
+    one how to connect to the other, which needs a listener. With ``security`` the session is TLS
+    only with mutual authentication and, on the vehicle side, access control (module docstring).
     """
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    listen = list(listen) or [MESH_ENDPOINT]
-    conf.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
-    conf.insert_json5("connect/endpoints", json.dumps([check_endpoint(e) for e in connect]))
+    listen = [check_endpoint(e) for e in list(listen) or [MESH_ENDPOINT]]
+    connect = [check_endpoint(e) for e in connect]
+    if security is not None:
+        listen, connect = [security.endpoint(e) for e in listen], [security.endpoint(e) for e in connect]
+        conf.insert_json5("transport/link/tls", json.dumps(security.tls()))
+        acl = security.acl()
+        if acl is not None:
+            conf.insert_json5("access_control", json.dumps(acl))
+    conf.insert_json5("listen/endpoints", json.dumps(listen))
+    conf.insert_json5("connect/endpoints", json.dumps(connect))
     return conf
 
 
 @contextlib.contextmanager
-def open_session(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> Iterator[zenoh.Session]:
+def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (),
+                 security: LinkSecurity | None = None) -> Iterator[zenoh.Session]:
     """A Zenoh peer session, closed on exit. A session that connects to a peer not up yet keeps
     trying in the background, so operators may start before the daemon."""
     if not listen and not connect:
         raise ValueError("a session needs at least one listen or connect endpoint")
-    session = zenoh.open(make_config(listen, connect))
+    session = zenoh.open(make_config(listen, connect, security))
     try:
         yield session
     finally:
@@ -81,12 +155,15 @@ def open_session(listen: Sequence[str] = (), connect: Sequence[str] = ()) -> Ite
 
 
 @contextlib.contextmanager
-def open_listening_session(host: str = "127.0.0.1", tries: int = 5) -> Iterator[tuple[zenoh.Session, str]]:
-    """A session listening on a free port of ``host``; yields ``(session, endpoint)``."""
+def open_listening_session(host: str = "127.0.0.1", tries: int = 5, security: LinkSecurity | None = None
+                           ) -> Iterator[tuple[zenoh.Session, str]]:
+    """A session listening on a free port of ``host``; yields ``(session, endpoint)`` (``tls/`` with ``security``)."""
     for attempt in range(tries):
         endpoint = free_endpoint(host)
+        if security is not None:
+            endpoint = security.endpoint(endpoint)
         try:
-            session = zenoh.open(make_config(listen=[endpoint]))
+            session = zenoh.open(make_config(listen=[endpoint], security=security))
         except zenoh.ZError:
             if attempt == tries - 1:
                 raise
