@@ -47,6 +47,8 @@ def install_units(prefix: str | Path, root: str | Path = "/") -> list[Path]:
 
 NEXT_STEPS = """next, as root:
   useradd --system --home-dir /var/lib/curiosity --groups dialout,video curiosity
+  curiosity keys init /etc/curiosity/keys --vehicle sitl --operator auto   # TLS keys the units use (add --host, --operator)
+  chown -R curiosity: /etc/curiosity/keys                  # private keys 0600, readable by the service user only
   systemctl daemon-reload
   systemctl enable --now curiosity-companion.service      # the companion computer
   systemctl enable --now curiosity-camera.service         # its camera (a real one; SITL has its own)

@@ -30,12 +30,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--listen", action="append", default=[], metavar="EP", help="Zenoh endpoint to listen on")
     p.add_argument("--connect", action="append", default=[], metavar="EP",
                    help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where curiosity fly listens)")
+    p.add_argument("--keys", default=None, metavar="DIR",
+                   help="the keys directory (curiosity keys init): Zenoh over TLS as the vehicle side of --vehicle, "
+                   "peers authenticated by certificate, access rules with default deny; tcp/ endpoints are "
+                   "served as tls/. Default: an open link")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from hil.camera import RealCameraConfig, run_camera
-    from hil.link.session import DEFAULT_ENDPOINT, check_endpoint, open_session
+    from hil.link.session import DEFAULT_ENDPOINT, LinkSecurity, check_endpoint, describe, open_session
     from perception.sources import SourceError
 
     try:
@@ -47,11 +51,15 @@ def run(args: argparse.Namespace) -> int:
                            frames=args.frames)
     listen = [check_endpoint(e) for e in args.listen]
     connect = [check_endpoint(e) for e in args.connect] or ([] if listen else [DEFAULT_ENDPOINT])
+    security = None if args.keys is None else LinkSecurity(args.keys, args.vehicle)
+    if security is not None:
+        security.files()  # missing keys stop it here, with what to copy
+    print(f"curiosity camera: {describe(security)}", file=sys.stderr)
 
     async def main():
         task = asyncio.current_task()
         asyncio.get_running_loop().add_signal_handler(signal.SIGTERM, task.cancel)
-        with open_session(listen=listen, connect=connect) as session:
+        with open_session(listen=listen, connect=connect, security=security) as session:
             return await run_camera(cfg, session)
 
     try:

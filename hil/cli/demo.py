@@ -39,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
                          out_dir=args.out, end_on_win=not args.full_time)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
+    print("curiosity demo: the Zenoh link is OPEN (no keys) but bound to loopback (127.0.0.1) only; a vehicle "
+          "on a network uses curiosity keys init and --keys (the systemd units do)", file=sys.stderr, flush=True)
     result = run_demo(cfg)
     if result.leftover:
         print(f"curiosity demo: processes still running after the stop: {', '.join(result.leftover)}", file=sys.stderr)

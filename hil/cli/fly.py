@@ -37,6 +37,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="Zenoh endpoint to listen on (repeatable; default tcp/127.0.0.1:7447)")
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to (repeatable)")
+    p.add_argument("--keys", default=None, metavar="DIR",
+                   help="the keys directory (curiosity keys init; the config's [zenoh] keys): Zenoh over TLS as "
+                   "the vehicle side, peers authenticated by certificate, access rules with default deny; "
+                   "tcp/ endpoints are served as tls/. Default: an open link")
     p.add_argument("--log", default=None, metavar="FILE.mcap", help="write the log here (default out/missions/mission-*.mcap)")
     p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
                    help="also serve the log's channels live to Foxglove on ws://127.0.0.1:PORT (0: any free port)")
@@ -51,7 +55,7 @@ def build_config(args: argparse.Namespace):
 
     overrides = {"policy": args.policy, "platform": args.platform, "seconds": args.seconds, "url": args.url,
                  "vehicle": args.vehicle, "log_path": args.log, "end_on_win": args.end_on_win,
-                 "foxglove_port": args.foxglove_port,
+                 "foxglove_port": args.foxglove_port, "keys": args.keys,
                  "listen": tuple(args.listen) if args.listen else None,
                  "connect": tuple(args.connect) if args.connect else None}
     if args.connect and not args.listen:
@@ -67,7 +71,10 @@ def run(args: argparse.Namespace) -> int:
     import logging
     logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(levelname)s: %(message)s",
                         stream=sys.stderr)
+    from hil.link.session import describe
     from hil.mission.daemon import fly
+
+    print(f"curiosity fly: {describe(cfg.security)}", file=sys.stderr)
     from logs.summary import format_text, summarize_file
 
     from tqdm import tqdm

@@ -39,6 +39,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="--web: a Zenoh endpoint to listen on (repeatable; default: none besides the "
                    "ephemeral loopback one every session has)")
+    p.add_argument("--keys", default=None, metavar="DIR",
+                   help="the keys directory (curiosity keys init): Zenoh over TLS as operator --name of --vehicle "
+                   "(DIR/ca.pem, DIR/VEHICLE/operators/NAME.pem and .key); tcp/ endpoints are used as tls/. "
+                   "Default: an open link")
+    p.add_argument("--token", default=None, metavar="SECRET",
+                   help="--web: the page's access token (default: none on loopback; a random one, printed once, "
+                   "when --listen is another address). Open the page as http://HOST:PORT/?token=SECRET")
     p.add_argument("--fps", type=float, default=4.0, metavar="HZ",
                    help="--web: live camera frames sent to the page per second (default 4)")
     p.add_argument("--click-s", type=float, default=0.9, metavar="S",
@@ -83,12 +90,12 @@ def _run_web(args, stop, check_endpoint, default_endpoint) -> int:
                          "a Zenoh endpoint to listen on goes in --zenoh-listen")
     host, port = parse_listen(text)
     config = WebOperatorConfig(vehicle=args.vehicle, name=args.name or "web", host=host, port=port,
-                               frame_rate_hz=args.fps)
+                               frame_rate_hz=args.fps, token=args.token)
     listen = [check_endpoint(e) for e in args.zenoh_listen]
     connect = [check_endpoint(e) for e in args.connect] or ([] if listen else [default_endpoint])
     try:
         stats = serve_web(config, listen, connect, stop=stop, duration_s=args.duration,
-                          status_every_s=args.status_every)
+                          status_every_s=args.status_every, security=_security(args, config.name))
     except OSError as exc:  # the port is taken, or the address is not ours
         raise UsageError(f"cannot serve the page on {text}: {exc.strerror or exc}") from None
     print(f"operator {config.name}: done, {stats.requests} requests, {stats.answered_here} answered here, "
@@ -101,12 +108,24 @@ def _run_auto(args, stop, check_endpoint, default_endpoint) -> int:
 
     if args.zenoh_listen:
         raise UsageError("--zenoh-listen is for --web; with --auto, --listen is the Zenoh endpoint")
+    if args.token is not None:
+        raise UsageError("--token is for --web (the page's access token)")
     config = AutoOperatorConfig(vehicle=args.vehicle, name=args.name or "auto", click_s=args.click_s,
                                 noise_px=args.noise_px, speed=args.speed, seed=args.seed)
     listen = [check_endpoint(e) for e in args.listen]
     connect = [check_endpoint(e) for e in args.connect] or ([] if listen else [default_endpoint])
     stats = serve(config, listen, connect, stop=stop, duration_s=args.duration,
-                  status_every_s=args.status_every)
+                  status_every_s=args.status_every, security=_security(args, config.name))
     print(f"operator {config.name}: done, {stats.requests} requests, {stats.boxes} boxes, "
           f"{stats.no_target} no target")
     return 0
+
+
+def _security(args, name: str):
+    """The operator's TLS identity from ``--keys`` (its files checked now), or None for an open link."""
+    from hil.link.session import LinkSecurity
+
+    security = None if args.keys is None else LinkSecurity(args.keys, args.vehicle, name)
+    if security is not None:
+        security.files()
+    return security

@@ -70,6 +70,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     zen.add_argument("--zenoh-connect", default=None, metavar="EP",
                      help="Zenoh endpoint to connect to (default tcp/127.0.0.1:7447, where curiosity fly "
                      "listens); it also listens on a free loopback port, printed")
+    cam.add_argument("--keys", default=None, metavar="DIR",
+                     help="the keys directory (curiosity keys init): Zenoh over TLS as the vehicle side of "
+                     "--vehicle (DIR/ca.pem, DIR/NAME/vehicle.pem and .key), peers authenticated by certificate, "
+                     "access rules with default deny; tcp/ endpoints are served as tls/. Default: an open link")
     p.set_defaults(func=run)
 
 
@@ -118,13 +122,13 @@ def build_config(args: argparse.Namespace):
         raise UsageError(str(exc)) from None
 
 
-_CAMERA_OPTIONS = ("camera_size", "camera_hz", "disk_origin", "zenoh_listen", "zenoh_connect")
+_CAMERA_OPTIONS = ("camera_size", "camera_hz", "disk_origin", "zenoh_listen", "zenoh_connect", "keys")
 
 
 def build_harness_config(args: argparse.Namespace):
     """The camera's config from the options, every value checked; None without ``--scene-seed``."""
     from hil.link.keys import KeyNameError, check_name
-    from hil.link.session import DEFAULT_ENDPOINT, check_endpoint, free_endpoint
+    from hil.link.session import DEFAULT_ENDPOINT, LinkSecurity, check_endpoint, free_endpoint
     from hil.sim.camera import CameraConfig
     from hil.sim.harness import HarnessConfig
 
@@ -167,8 +171,12 @@ def build_harness_config(args: argparse.Namespace):
         listen.append(free_endpoint())
         connect = connect or [DEFAULT_ENDPOINT]
     origin = parse_home(args.disk_origin, "--disk-origin") if args.disk_origin else None
+    security = None if args.keys is None else LinkSecurity(args.keys, args.vehicle)
+    if security is not None:
+        security.files()  # missing keys stop it here, with what to copy
+        listen, connect = [security.endpoint(e) for e in listen], [security.endpoint(e) for e in connect]
     return HarnessConfig(scene_seed=args.scene_seed, camera=camera_cfg, vehicle=args.vehicle,
-                         listen=tuple(listen), connect=tuple(connect), disk_origin=origin)
+                         listen=tuple(listen), connect=tuple(connect), disk_origin=origin, security=security)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -235,12 +243,15 @@ def _run_vehicle(vehicle, args: argparse.Namespace) -> None:
 def _run_with_camera(vehicle, harness_cfg, args: argparse.Namespace) -> None:
     from hil.sim.harness import SitlHarness
 
+    from hil.link.session import describe
+
     harness = SitlHarness(harness_cfg, vehicle)
     with harness:                      # starts the vehicle; returns once sim/views is answered
         cam = harness_cfg.camera
         print(f"curiosity sitl: camera {cam.width_px}x{cam.height_px} at {harness.stats.sim_rate_hz:.3g} Hz sim time "
               f"over scene {harness_cfg.scene_seed}, zenoh listening on {harness_cfg.listen[0]} "
-              f"({harness.keys.prefix}/camera/frame, sim/truth, sim/views)", flush=True)
+              f"({harness.keys.prefix}/camera/frame, sim/truth, sim/views); {describe(harness_cfg.security)}",
+              flush=True)
         next_status = time.monotonic() + args.status_every
         while args.duration is None or vehicle.t_s < args.duration:
             time.sleep(0.05)

@@ -102,6 +102,15 @@ class LinkSecurity:
         return endpoint
 
 
+def describe(security: LinkSecurity | None) -> str:
+    """One line for a process to say how its link is protected when it starts."""
+    if security is None:
+        return ("zenoh link OPEN (no keys): anyone who reaches its endpoints may watch the camera and answer "
+                "requests; lock it down with curiosity keys init and --keys DIR")
+    return f"zenoh over TLS, mutual authentication as {security.who} (keys {security.dir})" + (
+        ", access rules: default deny" if security.operator is None else "")
+
+
 def free_endpoint(host: str = "127.0.0.1") -> str:
     """A TCP endpoint on a port the OS reports free just now (for tests and the demo).
 

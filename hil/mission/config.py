@@ -14,6 +14,7 @@
     [zenoh]
     listen = ["tcp/127.0.0.1:7447"]
     connect = []
+    # keys = "/etc/curiosity/keys"     # TLS, mTLS and access rules (curiosity keys init); default: open
 
     [log]
     dir = "out/missions"
@@ -32,7 +33,7 @@ from pathlib import Path
 
 from flight.timing import PLATFORMS
 from hil.link.keys import KeyNameError, check_name
-from hil.link.session import DEFAULT_ENDPOINT, check_endpoint
+from hil.link.session import DEFAULT_ENDPOINT, LinkSecurity, check_endpoint
 
 PLATFORM_CHOICES = ("A", "B", "native")
 
@@ -81,6 +82,10 @@ class DaemonConfig:
     """[zenoh] listen: endpoints this daemon listens on (peers connect here)."""
     connect: tuple[str, ...] = ()
     """[zenoh] connect: endpoints of peers to connect to."""
+    keys: str | None = None
+    """[zenoh] keys: the keys directory (``curiosity keys init``); the daemon then speaks TLS only
+    (``tcp/`` endpoints served as ``tls/``), authenticates every peer by certificate and enforces
+    the vehicle's access rules (hil.link.acl). None = an open link, for the loopback demo only."""
     log_dir: str = "out/missions"
     """[log] dir: where the mission's MCAP file is written (``mission-YYYYmmdd-HHMMSS.mcap``)."""
     log_path: str | None = None
@@ -130,6 +135,12 @@ class DaemonConfig:
                 _check(lambda e=e: check_endpoint(e), key)
         if not self.listen and not self.connect:
             raise ConfigError("zenoh: give at least one listen or connect endpoint")
+        if self.keys is not None:
+            if not isinstance(self.keys, str) or not self.keys:
+                raise ConfigError(f"zenoh.keys must be a directory path, got {self.keys!r}")
+            security = self.security
+            _check(lambda: [security.endpoint(e) for e in self.listen + self.connect], "zenoh.keys")
+            _check(security.files, "zenoh.keys")
         if not isinstance(self.log_dir, str) or not self.log_dir:
             raise ConfigError(f"log.dir must be a directory path, got {self.log_dir!r}")
         if self.foxglove_port is not None and (isinstance(self.foxglove_port, bool) or not isinstance(
@@ -139,6 +150,11 @@ class DaemonConfig:
             raise ConfigError(f"log.foxglove_host must be a host address, got {self.foxglove_host!r}")
         if self.log_path is not None and Path(self.log_path).exists():
             raise ConfigError(f"log.path {self.log_path!r} exists already; a mission never overwrites a log")
+
+    @property
+    def security(self) -> LinkSecurity | None:
+        """The link's security (the vehicle side of the keys directory), or None when open."""
+        return None if self.keys is None else LinkSecurity(Path(self.keys), self.vehicle)
 
     @property
     def profile_name(self) -> str:
@@ -164,7 +180,7 @@ _KEYS = {
     ("mission", "end_on_win"): "end_on_win", ("mission", "click_s"): "click_s", ("mission", "on_stop"): "on_stop",
     ("mission", "request_deadline_s"): "request_deadline_s", ("mission", "operator_wait_s"): "operator_wait_s",
     ("mission", "frame_timeout_s"): "frame_timeout_s", ("mission", "seed"): "seed",
-    ("zenoh", "listen"): "listen", ("zenoh", "connect"): "connect",
+    ("zenoh", "listen"): "listen", ("zenoh", "connect"): "connect", ("zenoh", "keys"): "keys",
     ("log", "dir"): "log_dir", ("log", "path"): "log_path", ("log", "foxglove_port"): "foxglove_port",
     ("log", "foxglove_host"): "foxglove_host",
 }

@@ -629,7 +629,7 @@ async def fly(cfg: DaemonConfig, on_step=None, on_daemon=None) -> MissionResult:
     keys = VehicleKeys(cfg.vehicle)
     path = mission_log_path(cfg)
     route_mavsdk_logs()
-    with open_session(listen=cfg.listen, connect=cfg.connect) as session:
+    with open_session(listen=cfg.listen, connect=cfg.connect, security=cfg.security) as session:
         views = await asyncio.get_running_loop().run_in_executor(None, query_views, session, keys)
         metadata = {"config": cfg.as_dict(), "seeds": {"scene": str(views.scene_seed), "trainee": str(cfg.seed)},
                     "versions": installed_versions("curiosity", "torch", "mavsdk", "eclipse-zenoh", "mcap")}

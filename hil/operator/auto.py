@@ -220,19 +220,22 @@ class AutoOperator:
 
 def serve(config: AutoOperatorConfig, listen: list[str], connect: list[str], *,
           stop: threading.Event | None = None, duration_s: float | None = None,
-          status_every_s: float = 5.0, say=print) -> AutoOperatorStats:
+          status_every_s: float = 5.0, say=print, security=None) -> AutoOperatorStats:
     """Run an automatic operator on its own session until ``stop`` is set or ``duration_s`` passes.
 
     Prints one line when it is online and a status line every ``status_every_s`` wall seconds.
+    ``security``: a :class:`hil.link.session.LinkSecurity` for TLS (None: an open link).
     """
-    from hil.link.session import open_session
+    from hil.link.session import describe, open_session
 
     stop = stop or threading.Event()
     end_s = math.inf if duration_s is None else time.monotonic() + duration_s
-    with open_session(listen=listen, connect=connect) as session, AutoOperator(session, config) as op:
+    with open_session(listen=listen, connect=connect, security=security) as session, \
+            AutoOperator(session, config) as op:
         where = ", ".join([f"listen {e}" for e in listen] + [f"connect {e}" for e in connect])
         say(f"operator {config.name}: online as {op.keys.operator(config.name)} ({where}); "
-            f"click {config.click_s} s / speed {config.speed}, noise {config.noise_px} px", flush=True)
+            f"click {config.click_s} s / speed {config.speed}, noise {config.noise_px} px; {describe(security)}",
+            flush=True)
         next_status_s = time.monotonic() + status_every_s if status_every_s > 0 else math.inf
         while not stop.is_set() and time.monotonic() < end_s:
             stop.wait(min(end_s, next_status_s, time.monotonic() + 1.0) - time.monotonic())

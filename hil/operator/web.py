@@ -23,8 +23,10 @@ joins the vehicle's Zenoh link as operator ``name``:
 "Answered" on the page is the first valid reply this operator saw on Zenoh before its own copy of
 the deadline (arrival + ``budget_s``), which is the daemon's rule seen from here; the daemon's log
 is the authority. The HTTP side (:mod:`hil.operator.site`) refuses WebSocket upgrades from another origin and, when listening
-on loopback, requests whose Host is not a loopback name (DNS rebinding). There is no login: listen
-beyond loopback only on a network you trust.
+on loopback, requests whose Host is not a loopback name (DNS rebinding). Listening anywhere else it
+asks for a token (``token``, or a random one printed once in :attr:`WebOperator.url`) on every
+request and the socket; the page is plain HTTP, so beyond a trusted network put it behind TLS
+(an SSH tunnel to loopback is simplest).
 """
 from __future__ import annotations
 
@@ -33,6 +35,7 @@ import collections
 import itertools
 import logging
 import math
+import secrets
 import time
 from dataclasses import dataclass
 
@@ -48,7 +51,7 @@ from hil.link.payloads import (
 )
 from hil.link.status import decode_status
 from hil.operator import page
-from hil.operator.site import PageSocket, Site
+from hil.operator.site import PageSocket, Site, is_loopback
 
 log = logging.getLogger("hil.operator")
 
@@ -69,6 +72,9 @@ class WebOperatorConfig:
     """Requests listed on the page."""
     keep: int = 64
     """Requests remembered (for late replies and the list)."""
+    token: str | None = None
+    """The page's access token (hil.operator.site); None: none on loopback, a random one (see
+    :attr:`WebOperator.url`) when ``host`` is any other address."""
 
     def __post_init__(self) -> None:
         check_name(self.vehicle, "vehicle")
@@ -138,7 +144,10 @@ class WebOperator:
         self._server = None
         self._pump: asyncio.Task | None = None
         self._closed = False
-        self._site = Site(config.host)
+        self.token = config.token if config.token is not None or is_loopback(config.host) \
+            else secrets.token_urlsafe(24)
+        """The page's access token in force (None: none needed)."""
+        self._site = Site(config.host, self.token)
         self._reply_pub = session.declare_publisher(
             self.keys.annotation_reply, encoding=zenoh.Encoding.APPLICATION_JSON,
             congestion_control=zenoh.CongestionControl.BLOCK)
@@ -170,7 +179,7 @@ class WebOperator:
     def url(self) -> str:
         host = self.config.host
         host = "127.0.0.1" if host in ("0.0.0.0", "") else (f"[{host}]" if ":" in host else host)
-        return f"http://{host}:{self.port}/"
+        return f"http://{host}:{self.port}/" + ("" if self.token is None else f"?token={self.token}")
 
     @property
     def pages(self) -> int:
@@ -393,13 +402,15 @@ class WebOperator:
 
 
 def serve_web(config: WebOperatorConfig, listen: list[str], connect: list[str], *, stop=None,
-              duration_s: float | None = None, status_every_s: float = 5.0, say=print) -> WebOperatorStats:
+              duration_s: float | None = None, status_every_s: float = 5.0, say=print,
+              security=None) -> WebOperatorStats:
     """Run a web operator on its own Zenoh session until ``stop`` (a ``threading.Event``) is set
     or ``duration_s`` passes. Prints one ``serving`` line once the page can be opened, then a status
-    line every ``status_every_s`` wall seconds."""
+    line every ``status_every_s`` wall seconds. ``security``: a :class:`hil.link.session.LinkSecurity`
+    for TLS (None: an open link)."""
     import threading
 
-    from hil.link.session import open_session
+    from hil.link.session import describe, open_session
 
     stop = stop or threading.Event()
 
@@ -408,7 +419,7 @@ def serve_web(config: WebOperatorConfig, listen: list[str], connect: list[str], 
         async with WebOperator(session, config) as op:
             where = ", ".join([f"listen {e}" for e in listen] + [f"connect {e}" for e in connect])
             say(f"operator {config.name}: serving {op.url} ; online as {op.keys.operator(config.name)} "
-                f"while a page is open (zenoh {where})", flush=True)
+                f"while a page is open (zenoh {where}; {describe(security)})", flush=True)
             next_status_s = time.monotonic() + status_every_s if status_every_s > 0 else math.inf
             while not stop.is_set() and time.monotonic() < end_s:
                 await asyncio.sleep(0.2)
@@ -420,5 +431,5 @@ def serve_web(config: WebOperatorConfig, listen: list[str], connect: list[str], 
                         f"expired, {s.page_errors} refused page messages", flush=True)
             return op.stats
 
-    with open_session(listen=listen, connect=connect) as session:
+    with open_session(listen=listen, connect=connect, security=security) as session:
         return asyncio.run(main())

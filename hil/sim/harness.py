@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 from flight.geometry import GeoOrigin
 from hil.link.keys import DEFAULT_VEHICLE, VehicleKeys
 from hil.link.payloads import encode_frame, encode_truth
-from hil.link.session import open_session
+from hil.link.session import LinkSecurity, open_session
 from hil.link.views import SceneViews, encode_views
 from hil.sim.camera import VIEW_PX, CameraConfig, SitlCamera
 from hil.sim.placement import DiskPlacement
@@ -61,6 +61,8 @@ class HarnessConfig:
     """Zenoh endpoints to listen on (at least one of listen and connect)."""
     connect: tuple[str, ...] = ()
     """Zenoh endpoints to connect to."""
+    security: LinkSecurity | None = None
+    """TLS identity and access rules of the vehicle side (``--keys``); None = an open link."""
     disk_origin: tuple[float, float, float] | None = None
     """(lat, lon, alt) of the scene's aim point; None = ``default_disk_origin`` of the vehicle's home."""
     start_timeout_s: float = 120.0
@@ -119,7 +121,7 @@ class SitlHarness:
     def start(self) -> "SitlHarness":
         """Open the session, start the vehicle and the camera; return once ``sim/views`` is answered."""
         try:
-            session = self._stack.enter_context(open_session(self.cfg.listen, self.cfg.connect))
+            session = self._stack.enter_context(open_session(self.cfg.listen, self.cfg.connect, self.cfg.security))
             self._frame_pub = session.declare_publisher(self.keys.camera_frame)
             self._truth_pub = session.declare_publisher(self.keys.sim_truth)
             self._stack.callback(self._frame_pub.undeclare)

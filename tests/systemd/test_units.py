@@ -4,10 +4,12 @@ overwrites a site's config."""
 import re
 import shutil
 import subprocess
+import tomllib
 from pathlib import Path
 
 import pytest
 
+from hil.link.pki import KeysPlan, init_keys
 from hil.mission.config import load_config
 from hil.service import UNITS, install_units
 
@@ -49,7 +51,14 @@ def test_install_writes_units_with_this_prefix_and_keeps_a_sites_config(tmp_path
     assert f"ExecStart={ROOT}/.venv/bin/curiosity fly --config /etc/curiosity/daemon.toml" in companion
     assert "Type=notify" in companion and "WatchdogSec=" in companion and "/opt/curiosity" not in companion
     config = tmp_path / "etc/curiosity/daemon.toml"
-    assert load_config(config).log_dir == "/var/lib/curiosity/missions"      # the shipped config is valid
+    assert tomllib.loads(config.read_text())["zenoh"]["keys"] == "/etc/curiosity/keys"  # secure by default
+    init_keys(tmp_path / "keys", KeysPlan(vehicle="sitl"))
+    shipped = load_config(config, keys=str(tmp_path / "keys"))           # the shipped config is valid
+    assert shipped.log_dir == "/var/lib/curiosity/missions" and shipped.security is not None
+    for name in UNITS:  # every unit that opens a Zenoh session is given the keys
+        unit = (tmp_path / "etc/systemd/system" / name).read_text()
+        assert ("--keys /etc/curiosity/keys" in unit) == (name != "curiosity-companion.service"), name
+        assert "tcp/" not in unit and "DynamicUser" not in unit, name
     config.write_text("# the site's own\n")
     again = install_units(ROOT, tmp_path)
     assert config.read_text() == "# the site's own\n" and config not in again

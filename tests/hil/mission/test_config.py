@@ -70,3 +70,17 @@ def test_a_missing_file_and_an_existing_log_are_refused(tmp_path):
     (tmp_path / "old.mcap").write_bytes(b"x")
     with pytest.raises(ConfigError, match="log.path"):
         load_config(None, log_path=str(tmp_path / "old.mcap"))
+
+
+def test_zenoh_keys_make_the_link_secure_and_missing_keys_stop_the_daemon_before_it_connects(tmp_path):
+    from hil.link.pki import KeysPlan, init_keys
+
+    keys = tmp_path / "keys"
+    init_keys(keys, KeysPlan(vehicle="drone-7", operators=("alice",)))
+    cfg = load_config(write(tmp_path, f'[vehicle]\nname = "drone-7"\n[zenoh]\nkeys = "{keys}"\n'))
+    assert cfg.security.dir == keys and cfg.security.vehicle == "drone-7" and cfg.security.operator is None
+    assert load_config(None).security is None
+    with pytest.raises(ConfigError, match=r"zenoh\.keys.*vehicle\.pem is missing"):
+        load_config(None, keys=str(keys))  # vehicle sitl has no certificate there
+    with pytest.raises(ConfigError, match=r"zenoh\.keys.*tls/"):
+        load_config(None, vehicle="drone-7", keys=str(keys), listen=("udp/127.0.0.1:7447",))
