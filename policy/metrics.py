@@ -74,19 +74,34 @@ class Trace:
         return {"scene_seed": self.scene_seed, "p0": self.p0, "t_elapsed_s": self.t_elapsed_s,
                 "ap": self.ap, "action": self.action, "request": self.request}
 
+    @staticmethod
+    def from_json(d: dict) -> "Trace":
+        """The trace :meth:`to_json` wrote."""
+        return Trace(scene_seed=int(d["scene_seed"]), p0=float(d["p0"]), t_elapsed_s=[float(v) for v in d["t_elapsed_s"]],
+                     ap=[float(v) for v in d["ap"]], action=[int(v) for v in d["action"]],
+                     request=[bool(v) for v in d["request"]])
 
-def p_telapsed(traces: list[Trace], seconds: float = 300.0) -> np.ndarray:
-    """Mean AP per 1-second bin of elapsed time over all traces (paper §Results); NaN if empty."""
+
+def p_telapsed_sums(traces: list[Trace], seconds: float = 300.0) -> tuple[np.ndarray, np.ndarray]:
+    """Per trace and 1-second bin of elapsed time, the sum of the AP of its steps in the bin and
+    their count (both ``[len(traces), ceil(seconds)]``): what :func:`p_telapsed` adds up, kept
+    per trace so that resampling traces (a bootstrap band) needs no new binning."""
     n_bins = int(math.ceil(seconds))
-    total = np.zeros(n_bins)
-    count = np.zeros(n_bins)
-    for tr in traces:
+    total = np.zeros((len(traces), n_bins))
+    count = np.zeros((len(traces), n_bins))
+    for i, tr in enumerate(traces):
         t = np.asarray(tr.t_elapsed_s)
         ap = np.asarray(tr.ap)
         b = np.floor(t).astype(int)
         keep = (b >= 0) & (b < n_bins)
-        np.add.at(total, b[keep], ap[keep])
-        np.add.at(count, b[keep], 1)
+        np.add.at(total[i], b[keep], ap[keep])
+        np.add.at(count[i], b[keep], 1)
+    return total, count
+
+
+def p_telapsed(traces: list[Trace], seconds: float = 300.0) -> np.ndarray:
+    """Mean AP per 1-second bin of elapsed time over all traces (paper §Results); NaN if empty."""
+    total, count = (a.sum(0) for a in p_telapsed_sums(traces, seconds))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 

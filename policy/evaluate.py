@@ -1,0 +1,329 @@
+"""The paper's experiments (§Experiments, Tables 1–2): ``curiosity evaluate``.
+
+Every strategy of the paper's two tables, plus the heuristic and the w_n-conditioned agent, plays
+the same evaluation scenes (``EVAL_SEEDS[:scenes]``; the paper's 50 have n_obs 20–25) in
+evaluation mode: AP over all 180 views after every action-step, the episode ended by elapsed time
+(the paper's 5 minutes). :data:`ROWS` is the plan: Agent A and Agent B on both platforms (matched
+and crossed), Random and the heuristic on both, Agent A trained at w_n 0, 0.3 and 0.6, and the
+conditioned agent run at the same three values. Agents are read from ``agents/`` under the names
+of :data:`AGENT_FILES` (what ``curiosity train`` exports, each with its JSON card); a missing one
+is named, and its rows are reported as "not shipped", never filled in.
+
+Each episode is one task, run by :func:`run_episode_task` in a worker: a process pool (``jobs``
+processes, spawned) or Ray tasks (a local Ray instance or a cluster's address). Whatever ran it,
+an episode's trace is written atomically to ``out/episodes/<row>/scene_<seed>.json`` as soon as
+it ends, together with the configuration that made it (:func:`episode_identity`: the policy and
+its file's sha256, platform, w_n, scene, length, the world's version and the trainee's base
+weights); a rerun skips every episode already on disk with the same configuration, so an
+interrupted evaluation resumes where it stopped. Episodes are independent of each other and of
+the order they run in (Random's generator is seeded with the scene seed), so any number of
+workers gives the same traces. The tables and figures (:mod:`policy.evaluate_report`) are
+computed from the traces at the end.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from logs.files import atomic_write
+
+AGENT_FILES = {
+    "A": "agent_A_wn0.pt",
+    "B": "agent_B_wn0.pt",
+    "A_wn0.3": "agent_A_wn0.3.pt",
+    "A_wn0.6": "agent_A_wn0.6.pt",
+    "A_cond": "agent_A_cond.pt",
+}
+"""The agents an evaluation reads from its ``agents`` folder (issue #13), each with its card
+(``agent_A_wn0.json`` ...) beside it, as ``policy.train.export`` writes them."""
+
+
+@dataclass(frozen=True)
+class Row:
+    """One strategy of the tables: a policy on a platform at a w_n."""
+
+    key: str
+    """File-safe name (episode folders, CSV columns)."""
+    label: str
+    """The paper's wording where the paper has the row."""
+    policy: str
+    """"random", "heuristic", or a key of :data:`AGENT_FILES`."""
+    platform: str
+    w_n: float = 0.0
+    """The reward's w_n; the w_n the conditioned agent is run at (a separately trained agent has its own)."""
+
+    @property
+    def agent_file(self) -> str | None:
+        return AGENT_FILES.get(self.policy)
+
+
+ROWS = (
+    Row("agent_A_on_A", "Agent A", "A", "A"),
+    Row("agent_B_on_A", "Agent B w/ A's params", "B", "A"),
+    Row("random_A", "Random w/ A's params", "random", "A"),
+    Row("heuristic_A", "Heuristic w/ A's params", "heuristic", "A"),
+    Row("agent_B_on_B", "Agent B", "B", "B"),
+    Row("agent_A_on_B", "Agent A w/ B's params", "A", "B"),
+    Row("random_B", "Random w/ B's params", "random", "B"),
+    Row("heuristic_B", "Heuristic w/ B's params", "heuristic", "B"),
+    Row("agent_A_wn0.3_on_A", "Agent A, w_n = 0.3", "A_wn0.3", "A", 0.3),
+    Row("agent_A_wn0.6_on_A", "Agent A, w_n = 0.6", "A_wn0.6", "A", 0.6),
+    Row("agent_A_cond_wn0_on_A", "Conditioned agent A, w_n = 0", "A_cond", "A", 0.0),
+    Row("agent_A_cond_wn0.3_on_A", "Conditioned agent A, w_n = 0.3", "A_cond", "A", 0.3),
+    Row("agent_A_cond_wn0.6_on_A", "Conditioned agent A, w_n = 0.6", "A_cond", "A", 0.6),
+)
+"""Every strategy evaluated. Table 2's "Agent A, w_n = 0" is the row ``agent_A_on_A`` (the same
+episodes)."""
+ROW_BY_KEY = {r.key: r for r in ROWS}
+
+
+@dataclass
+class EvaluateConfig:
+    scenes: int = 50
+    """Evaluation scenes, ``EVAL_SEEDS[:scenes]`` (paper §Experiments: 50)."""
+    seconds: float = 300.0
+    """Elapsed time per episode (paper: 5 minutes, the battery)."""
+    out: Path = Path("docs/results")
+    """Traces (episodes/, traces.csv), tables (table1.md, table2.md), figures, summary.json."""
+    agents: Path = Path("policy/checkpoints")
+    """Where the agents of :data:`AGENT_FILES` are read from (where trained agents ship)."""
+    jobs: int | None = None
+    """Worker processes (or Ray tasks in flight); None = the CPU count."""
+    ray: str | None = None
+    """None: a local process pool; "local": a local Ray instance; else a Ray cluster's address."""
+    rows: tuple[str, ...] | None = None
+    """Keys of :data:`ROWS` to run; None = all."""
+    bootstrap: int = 10_000
+    """Bootstrap resamples (over scenes) for the 95 % intervals and bands (ours: 10,000 gives the
+    interval's ends to about 1 % of its width)."""
+    progress: bool = True
+
+
+# ----------------------------------------------------------------------------- the plan (pure)
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def find_agents(agents: Path) -> tuple[dict[str, Path], list[str]]:
+    """The agent files present (key -> path) and the file names missing."""
+    present, missing = {}, []
+    for key, name in AGENT_FILES.items():
+        path = Path(agents) / name
+        (present.__setitem__(key, path) if path.is_file() else missing.append(name))
+    return present, missing
+
+
+def check_agents(present: dict[str, Path]) -> list[str]:
+    """Load every present agent (a damaged file raises, naming it) and compare its card with the
+    row it plays; what does not match is returned as warnings (it still runs)."""
+    from policy.agent import load_agent, read_card
+    warnings = []
+    for key, path in present.items():
+        net, _ = load_agent(path)
+        card = read_card(path)
+        platform = key[0]
+        if key == "A_cond" and not net.cfg.wn_input:
+            raise ValueError(f"{path} must be a w_n-conditioned network (trained with a w_n range), "
+                             "but it takes no w_n input")
+        if card.get("platform", platform) != platform:
+            warnings.append(f"{path.name}: its card says platform {card['platform']}, the file name {platform}")
+        want_wn = {"A_wn0.3": 0.3, "A_wn0.6": 0.6}.get(key, 0.0)
+        if key != "A_cond" and float(card.get("w_n", want_wn) or 0.0) != want_wn:
+            warnings.append(f"{path.name}: its card says w_n {card['w_n']}, the file name {want_wn:g}")
+    return warnings
+
+
+def episode_identity(row: Row, scene_seed: int, seconds: float, agent_sha256: str | None,
+                     world_version: str, trainee_sha256: str) -> dict:
+    """Everything an episode's trace depends on: an episode on disk with the same identity is not run again."""
+    return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
+            "platform": row.platform, "w_n": row.w_n, "scene_seed": int(scene_seed), "seconds": float(seconds),
+            "policy_seed": int(scene_seed), "world_version": world_version, "trainee_sha256": trainee_sha256}
+
+
+def episode_path(out: Path, row_key: str, scene_seed: int) -> Path:
+    return Path(out) / "episodes" / row_key / f"scene_{scene_seed}.json"
+
+
+# ----------------------------------------------------------------------------- the worker side
+
+_ENVS: dict = {}
+_AGENTS: dict = {}
+
+
+def init_worker() -> None:
+    """One thread per worker: the workers are the parallelism (and the trainee's BLAS is one thread)."""
+    import torch
+    torch.set_num_threads(1)
+
+
+def _policy(ident: dict, agent_path: str | None, agent_blob: bytes | None):
+    from policy.baselines import make_policy
+    if ident["agent_sha256"] is None:
+        return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"])
+    key = (ident["agent_sha256"], ident["w_n"])
+    if key not in _AGENTS:
+        if agent_blob is not None:          # a Ray worker, perhaps on another machine: the file came with the task
+            agent_path = os.path.join(tempfile.gettempdir(), f"curiosity-agent-{ident['agent_sha256']}.pt")
+            if not os.path.exists(agent_path):
+                atomic_write(agent_path, agent_blob)
+        _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"])
+    return _AGENTS[key]
+
+
+def run_episode_task(ident: dict, seeds: tuple[int, ...], agent_path: str | None = None,
+                     agent_blob: bytes | None = None) -> dict:
+    """Play one episode (``ident`` from :func:`episode_identity`); its trace as JSON. Envs and
+    agents are kept per worker process, so each is built once."""
+    from policy.env import CuriosityEnv, EnvConfig
+    from policy.reward import RewardConfig
+    from policy.rollout import run_episode
+
+    init_worker()
+    env_key = (ident["platform"], ident["w_n"], ident["seconds"], seeds)
+    if env_key not in _ENVS:
+        _ENVS[env_key] = CuriosityEnv(EnvConfig(platform=ident["platform"], mode="eval", eval_seconds=ident["seconds"],
+                                                eval_seeds=seeds, reward=RewardConfig(w_n=ident["w_n"]),
+                                                prefetch=False, memory_scenes=2))
+    trace = run_episode(_ENVS[env_key], _policy(ident, agent_path, agent_blob), ident["scene_seed"])
+    return trace.to_json()
+
+
+# ----------------------------------------------------------------------------- running
+
+def _run_pool(tasks: list, jobs: int, done) -> None:
+    if jobs == 1:
+        for ident, seeds, path in tasks:
+            done(ident, run_episode_task(ident, seeds, path))
+        return
+    import multiprocessing
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker)
+    try:
+        futures = {pool.submit(run_episode_task, ident, seeds, path): ident for ident, seeds, path in tasks}
+        pending = set(futures)
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for f in sorted(finished, key=lambda f: f.exception() is not None):
+                done(futures[f], f.result())        # the episodes that ended are kept before an error is raised
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_ray(tasks: list, jobs: int, address: str, done) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ValueError("--ray needs Ray: pip install -e '.[ray]'") from exc
+    started = not ray.is_initialized()
+    if started:
+        kw = {"num_cpus": jobs} if address == "local" else {"address": address}
+        ray.init(include_dashboard=False, log_to_driver=False, **kw)
+    try:
+        remote = ray.remote(num_cpus=1)(run_episode_task)
+        blobs = {}
+        refs = {}
+        for ident, seeds, path in tasks:
+            blob = None
+            if path is not None:
+                if path not in blobs:
+                    blobs[path] = ray.put(Path(path).read_bytes())
+                blob = blobs[path]
+            refs[remote.remote(ident, seeds, None, blob)] = ident
+        pending = list(refs)
+        while pending:
+            finished, pending = ray.wait(pending, num_returns=1)
+            for ref in finished:
+                done(refs[ref], ray.get(ref))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def run_evaluation(cfg: EvaluateConfig) -> dict:
+    """Run (or resume) the evaluation and write its outputs; the summary (also ``summary.json``)."""
+    import json
+
+    from tqdm import tqdm
+
+    from perception.weights import BASE_WEIGHTS
+    from perception.world import seeds as world_seeds
+    from perception.world.version import world_version
+    from policy.evaluate_report import write_report
+    from policy.metrics import Trace
+    from policy.train.loop import json_safe
+
+    if not 1 <= cfg.scenes <= len(world_seeds.EVAL_SEEDS):
+        raise ValueError(f"scenes must be in 1..{len(world_seeds.EVAL_SEEDS)}, got {cfg.scenes}")
+    if not cfg.seconds > 0:
+        raise ValueError(f"seconds must be positive, got {cfg.seconds}")
+    rows = ROWS if cfg.rows is None else tuple(ROW_BY_KEY[k] for k in cfg.rows)
+    seeds = tuple(int(s) for s in world_seeds.EVAL_SEEDS[:cfg.scenes])
+    present, missing = find_agents(cfg.agents)
+    if missing:
+        print(f"curiosity evaluate: not shipped in {cfg.agents}: {', '.join(missing)}; their rows are "
+              "reported as 'not shipped' (train and export them with curiosity train)", file=sys.stderr)
+    warnings = check_agents(present)
+    for w in warnings:
+        print(f"curiosity evaluate: warning: {w}", file=sys.stderr)
+    shas = {key: _sha256(path) for key, path in present.items()}
+    world, trainee = world_version(), _sha256(BASE_WEIGHTS)
+
+    traces: dict[str, dict[int, Trace]] = {r.key: {} for r in rows}
+    tasks = []
+    for row in rows:
+        if row.agent_file is not None and row.policy not in present:
+            continue
+        for seed in seeds:
+            ident = episode_identity(row, seed, cfg.seconds, shas.get(row.policy), world, trainee)
+            path = episode_path(cfg.out, row.key, seed)
+            saved = _read_episode(path)
+            if saved is not None and saved["config"] == ident:
+                traces[row.key][seed] = Trace.from_json(saved["trace"])
+            else:
+                tasks.append((ident, seeds, None if row.agent_file is None else str(present[row.policy])))
+    n_total = len(tasks) + sum(len(v) for v in traces.values())
+    jobs = max(1, min(cfg.jobs or os.cpu_count() or 1, max(len(tasks), 1)))
+    bar = tqdm(total=n_total, initial=n_total - len(tasks), desc="evaluation episodes", unit="episode",
+               disable=not cfg.progress)
+
+    def done(ident: dict, trace_json: dict) -> None:
+        atomic_write(episode_path(cfg.out, ident["row"], ident["scene_seed"]),
+                     json.dumps({"config": ident, "trace": trace_json}).encode())
+        traces[ident["row"]][ident["scene_seed"]] = Trace.from_json(trace_json)
+        bar.update(1)
+
+    t0 = time.monotonic()
+    try:
+        if tasks and cfg.ray is not None:
+            _run_ray(tasks, jobs, cfg.ray, done)
+        elif tasks:
+            _run_pool(tasks, jobs, done)
+    finally:
+        bar.close()
+    wall_s = time.monotonic() - t0
+    ordered = {k: [v[s] for s in seeds if s in v] for k, v in traces.items()}
+    summary = write_report(cfg.out, rows, ordered, cfg.seconds, missing=missing, n_boot=cfg.bootstrap)
+    summary.update({"scenes": len(seeds), "seconds": cfg.seconds, "episodes_run": len(tasks),
+                    "episodes_on_disk": n_total - len(tasks), "wall_s": round(wall_s, 1),
+                    "jobs": jobs, "ray": cfg.ray, "missing_agents": missing, "warnings": warnings,
+                    "world_version": world, "agents": {AGENT_FILES[k]: v for k, v in shas.items()}})
+    summary = json_safe(summary)
+    atomic_write(Path(cfg.out) / "summary.json", (json.dumps(summary, indent=1) + "\n").encode())
+    return summary
+
+
+def _read_episode(path: Path) -> dict | None:
+    import json
+    try:
+        got = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return got if isinstance(got, dict) and "config" in got and "trace" in got else None
+

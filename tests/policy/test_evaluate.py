@@ -1,0 +1,180 @@
+"""``curiosity evaluate`` (policy.evaluate, policy.evaluate_report): the paper's experiments on a
+tiny budget, with untrained tiny agents exported the way ``curiosity train`` exports them."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hil.cli import main
+from policy.agent import CuriosityNet, network_config
+from policy.evaluate import AGENT_FILES, ROWS
+from policy.evaluate_report import bootstrap_mean, p_telapsed_band
+from policy.metrics import Trace, p_telapsed
+from policy.train.export import export_agent
+
+SECONDS = "6"
+
+
+def _agents(folder: Path, skip: tuple[str, ...] = ()) -> Path:
+    for i, (key, name) in enumerate(AGENT_FILES.items()):
+        if name in skip:
+            continue
+        torch.manual_seed(i)
+        cond = key == "A_cond"
+        card = {"platform": key[0], "network": "tiny"}
+        card.update({"wn_range": [0.0, 0.6]} if cond else {"w_n": {"A_wn0.3": 0.3, "A_wn0.6": 0.6}.get(key, 0.0)})
+        export_agent(folder / name, CuriosityNet(network_config("tiny", wn_input=cond)), card)
+    return folder
+
+
+def _trace(seed, p0, steps):
+    tr = Trace(scene_seed=seed, p0=p0)
+    for t, ap, a in steps:
+        tr.add(t, ap, a, a == 1)
+    return tr
+
+
+def test_p_telapsed_bins_every_step_of_every_trace_by_the_second():
+    one = _trace(0, 0.0, [(0.5, 0.1, 1), (0.9, 0.2, 0), (1.2, 0.3, 2)])
+    two = _trace(1, 0.0, [(0.7, 0.4, 1), (2.5, 0.5, 3), (9.0, 0.9, 0)])       # 9.0 lies past a 4-s window
+    bins = p_telapsed([one, two], 4.0)
+    # bin 0 holds 0.1, 0.2 (first trace) and 0.4 (second): their mean, not the mean of the traces' means
+    np.testing.assert_allclose(bins[:3], [(0.1 + 0.2 + 0.4) / 3, 0.3, 0.5])
+    assert math.isnan(bins[3]) and len(bins) == 4
+    mean, lo, hi = p_telapsed_band([one, two], 4.0, n_boot=2000)
+    np.testing.assert_array_equal(mean, bins)
+    assert lo[1] == pytest.approx(0.3) and hi[1] == pytest.approx(0.3)       # one step in the bin, whatever the draw
+    assert lo[0] < bins[0] < hi[0]                                            # resampling the traces moves bin 0
+
+
+def test_bootstrap_mean_is_seeded_and_leaves_out_nan_scenes():
+    values = [0.1, 0.2, math.nan, 0.4, 0.3]
+    m, lo, hi = bootstrap_mean(values, 5000)
+    assert m == pytest.approx(0.25) and lo < m < hi and 0.1 <= lo and hi <= 0.4
+    assert bootstrap_mean(values, 5000) == (m, lo, hi)
+    assert bootstrap_mean([0.2, 0.2], 100) == (0.2, 0.2, 0.2)
+    assert all(math.isnan(v) for v in bootstrap_mean([math.nan], 100))
+
+
+def test_the_evaluation_scenes_have_the_papers_obstruction_count():
+    from perception.world import generate_scene
+    from perception.world.seeds import EVAL_SEEDS
+    assert {generate_scene(s).n_obs for s in EVAL_SEEDS[:50]} <= set(range(20, 26))
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _run(args, capsys) -> tuple[int, str, str]:
+    rc = main(["evaluate", *args])
+    got = capsys.readouterr()
+    return rc, got.out, got.err
+
+
+@pytest.mark.slow
+def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path, capsys):
+    agents = _agents(tmp_path / "agents", skip=("agent_A_wn0.6.pt",))
+    out = tmp_path / "out"
+    rc, stdout, stderr = _run(["--scenes", "5", "--seconds", SECONDS, "--out", str(out), "--agents", str(agents),
+                               "--jobs", "2"], capsys)
+    assert rc == 0
+    assert "not shipped" in stderr and "agent_A_wn0.6.pt" in stderr and "agent_A_wn0.pt" not in stderr
+    n_rows = len(ROWS) - 1
+    assert f"{n_rows * 5} episodes run, 0 already on disk" in stdout
+    for name in ("table1.md", "table2.md", "traces.csv", "p_telapsed.csv", "summary.json", "p_telapsed_A.png",
+                 "p_telapsed_B.png", "p_telapsed_wn.png", "actions.png", "itb_tradeoff.png"):
+        assert (out / name).stat().st_size > 0, name
+    for png in out.glob("*.png"):
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    table1, table2 = (out / "table1.md").read_text(), (out / "table2.md").read_text()
+    assert "| Agent A | " in table1 and "2.23e-3" in table1 and "Heuristic w/ B's params" in table1
+    assert "| Agent A, w_n = 0.6 | not shipped | 2.04e-3 |" in table2
+    assert "| Conditioned agent A, w_n = 0.3 (ours) | " in table2 and table2.count("not shipped") == 4
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["missing_agents"] == ["agent_A_wn0.6.pt"]
+    assert summary["rows"]["agent_A_wn0.6_on_A"]["status"] == "not shipped"
+    ran = summary["rows"]["heuristic_B"]
+    assert ran["status"] == "ran" and ran["episodes"] == 5
+    assert ran["itb_t_5min"]["lo"] <= ran["itb_t_5min"]["mean"] <= ran["itb_t_5min"]["hi"]
+    assert sum(ran["actions"].values()) == pytest.approx(1.0)
+
+    # every trace as CSV, each episode running to the end of its elapsed time
+    steps = _read_csv(out / "traces.csv")
+    by_episode = defaultdict(list)
+    for s in steps:
+        by_episode[(s["row"], int(s["scene_seed"]))].append(s)
+    assert len(by_episode) == n_rows * 5
+    assert all(float(v[-1]["t_elapsed_s"]) >= float(SECONDS) for v in by_episode.values())
+    assert {int(s) for _, s in by_episode} == {0, 1, 2, 3, 4}
+    # P_telapsed from the CSV traces by hand: every step's AP into the bin of its elapsed second
+    p = _read_csv(out / "p_telapsed.csv")
+    for row in ("heuristic_A", "agent_B_on_B", "random_B"):
+        sums, counts = defaultdict(float), defaultdict(int)
+        for s in steps:
+            if s["row"] == row and float(s["t_elapsed_s"]) < float(SECONDS):
+                b = int(float(s["t_elapsed_s"]))
+                sums[b] += float(s["ap"])
+                counts[b] += 1
+        for line in p:
+            t = int(line["t_s"])
+            if counts[t]:
+                assert float(line[row]) == pytest.approx(sums[t] / counts[t], abs=1e-12)
+            else:
+                assert line[row] == ""
+
+    # resumable: a rerun finds every episode on disk; one episode of another configuration is run again
+    rc, stdout, _ = _run(["--scenes", "5", "--seconds", SECONDS, "--out", str(out), "--agents", str(agents)], capsys)
+    assert rc == 0 and f"0 episodes run, {n_rows * 5} already on disk" in stdout
+    assert (out / "table1.md").read_text() == table1
+    episode = out / "episodes" / "random_A" / "scene_3.json"
+    saved = json.loads(episode.read_text())
+    saved["config"]["seconds"] = 5.0
+    episode.write_text(json.dumps(saved))
+    rc, stdout, _ = _run(["--scenes", "5", "--seconds", SECONDS, "--out", str(out), "--agents", str(agents),
+                          "--jobs", "1"], capsys)
+    assert rc == 0 and f"1 episodes run, {n_rows * 5 - 1} already on disk" in stdout
+    assert json.loads(episode.read_text())["config"]["seconds"] == float(SECONDS)
+
+    # the same seeds again, from scratch and with one process: the same tables to the last digit
+    again = tmp_path / "again"
+    rc, _, _ = _run(["--scenes", "5", "--seconds", SECONDS, "--out", str(again), "--agents", str(agents),
+                     "--jobs", "1"], capsys)
+    assert rc == 0
+    assert (again / "table1.md").read_text() == table1 and (again / "table2.md").read_text() == table2
+    assert (again / "traces.csv").read_text() == (out / "traces.csv").read_text()
+
+
+def test_a_damaged_agent_is_refused_before_any_episode(tmp_path, capsys):
+    agents = tmp_path / "agents"
+    agents.mkdir()
+    (agents / "agent_B_wn0.pt").write_bytes(b"not a checkpoint")
+    rc, _, stderr = _run(["--scenes", "1", "--out", str(tmp_path / "out"), "--agents", str(agents)], capsys)
+    assert rc == 2 and "agent_B_wn0.pt" in stderr
+    assert not (tmp_path / "out" / "episodes").exists()
+    rc, _, stderr = _run(["--rows", "agent_Z", "--out", str(tmp_path / "out")], capsys)
+    assert rc == 2 and "unknown row 'agent_Z'" in stderr
+
+
+@pytest.mark.slow
+def test_ray_tasks_give_the_process_pools_traces(tmp_path, capsys):
+    import ray  # noqa: F401  (pinned in the test extra: this test must run, not skip)
+    agents = _agents(tmp_path / "agents", skip=tuple(n for n in AGENT_FILES.values() if n != "agent_B_wn0.pt"))
+    args = ["--scenes", "1", "--seconds", SECONDS, "--agents", str(agents), "--rows", "agent_B_on_A,random_B",
+            "--jobs", "2"]
+    rc_pool, _, _ = _run([*args, "--out", str(tmp_path / "pool")], capsys)
+    rc_ray, stdout, _ = _run([*args, "--out", str(tmp_path / "ray"), "--ray"], capsys)
+    assert rc_pool == rc_ray == 0 and "2 episodes run" in stdout and "Ray tasks" in stdout
+    for row in ("agent_B_on_A", "random_B"):
+        pool = json.loads((tmp_path / "pool" / "episodes" / row / "scene_0.json").read_text())
+        by_ray = json.loads((tmp_path / "ray" / "episodes" / row / "scene_0.json").read_text())
+        assert by_ray == pool and len(pool["trace"]["ap"]) >= 2
+    assert (tmp_path / "ray" / "traces.csv").read_text() == (tmp_path / "pool" / "traces.csv").read_text()
