@@ -198,9 +198,16 @@ def run_episode_task(ident: dict, seeds: tuple[int, ...], agent_path: str | None
 # ----------------------------------------------------------------------------- running
 
 def _run_pool(tasks: list, jobs: int, done) -> None:
-    if jobs == 1:
-        for ident, seeds, path in tasks:
-            done(ident, run_episode_task(ident, seeds, path))
+    if jobs == 1:                               # in this process: its thread setting and memory restored after
+        import torch
+        threads = torch.get_num_threads()
+        try:
+            for ident, seeds, path in tasks:
+                done(ident, run_episode_task(ident, seeds, path))
+        finally:
+            torch.set_num_threads(threads)
+            _ENVS.clear()
+            _AGENTS.clear()
         return
     import multiprocessing
     from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait

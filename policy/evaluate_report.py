@@ -115,9 +115,11 @@ def row_stats(traces: list[Trace], seconds: float, n_boot: int) -> dict:
 # ----------------------------------------------------------------------------- tables
 
 def fmt(v: float) -> str:
-    """The paper's style: ``2.23e-3``; NaN as "n/a"."""
+    """The paper's style: ``2.23e-3``; NaN as "n/a", zero as "0"."""
     if v is None or not math.isfinite(v):
         return "n/a"
+    if v == 0:
+        return "0"
     mantissa, exp = f"{v:.2e}".split("e")
     return f"{mantissa}e{int(exp)}"
 
