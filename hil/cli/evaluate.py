@@ -14,7 +14,7 @@ def add_parser(sub) -> None:
         "elapsed time) of every strategy of the paper's Tables 1 and 2 on the same evaluation scenes: "
         "Agent A and Agent B on both platforms (matched and crossed), Random and the heuristic on both, "
         "Agent A trained at w_n 0, 0.3, 0.6 and the w_n-conditioned agent at the same values. Writes the "
-        "tables with the paper's values beside ours (95 %% bootstrap intervals over scenes), the traces as "
+        "tables with the paper's values beside ours (95 % bootstrap intervals over scenes), the traces as "
         "CSV, and the figures. Resumable: a rerun skips the episodes already under --out with the same "
         "configuration.",
         epilog="agents read from --agents: agent_A_wn0.pt, agent_B_wn0.pt, agent_A_wn0.3.pt, "
