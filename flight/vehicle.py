@@ -135,6 +135,7 @@ class Vehicle:
         self._tasks: list[asyncio.Task] = []
         self._changed: asyncio.Condition | None = None
         self._last_update_wall = 0.0
+        self._updated_wall: dict[str, float] = {}
 
     # ------------------------------------------------------------ lifecycle
     async def __aenter__(self) -> "Vehicle":
@@ -187,7 +188,7 @@ class Vehicle:
         loop = asyncio.get_running_loop()
         async for value in stream:
             self._latest[name] = value
-            self._last_update_wall = loop.time()
+            self._last_update_wall = self._updated_wall[name] = loop.time()
             async with self._changed:
                 self._changed.notify_all()
 
@@ -197,6 +198,43 @@ class Vehicle:
         """The vehicle's clock (ATTITUDE time since boot), seconds; NaN before the first message."""
         att = self._latest.get("attitude_euler")
         return att.timestamp_us / 1e6 if att is not None else math.nan
+
+    @property
+    def telemetry_age_s(self) -> float:
+        """Wall seconds since the last telemetry message of any stream (infinite before the first)."""
+        if self._changed is None:
+            return math.inf
+        return asyncio.get_running_loop().time() - self._last_update_wall
+
+    async def wait_link(self, timeout_s: float, fresh_s: float = 3.0) -> bool:
+        """After a link loss: wait (wall time) until telemetry flows again, the vehicle clock moves on
+        and a flight mode and an armed state newer than the wait's start have arrived (so
+        :attr:`flight_mode` and :attr:`armed` say what the vehicle does *now*; ``fresh_s`` bounds
+        that last wait). False if the link stayed down for ``timeout_s``."""
+        loop = asyncio.get_running_loop()
+        start, t_vehicle = loop.time(), self.vehicle_time_s
+        end = start + timeout_s
+
+        def back() -> bool:
+            return self._last_update_wall > start and self.vehicle_time_s > t_vehicle
+
+        def fresh() -> bool:
+            return all(self._updated_wall.get(n, -math.inf) > start for n in ("flight_mode", "armed"))
+
+        async with self._changed:
+            for done, until in ((back, lambda: end), (fresh, lambda: min(end, loop.time() + fresh_s))):
+                limit = until()
+                while not done():
+                    remaining = limit - loop.time()
+                    if remaining <= 0:
+                        break
+                    try:
+                        await asyncio.wait_for(self._changed.wait(), timeout=min(remaining, 0.5))
+                    except asyncio.TimeoutError:
+                        pass
+                if done is back and not back():
+                    return False
+        return True
 
     @property
     def position(self):
@@ -258,12 +296,13 @@ class Vehicle:
 
     # --------------------------------------------------------------- flying
     async def wait_healthy(self) -> None:
-        """Wait (wall time) for sensors, global position and home; then place the disk."""
+        """Wait (wall time) for sensors, global position, home and the armed state; then place the disk."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self.cfg.health_timeout_s
         async with self._changed:
             while not (self._latest.get("health_all_ok") and self._latest.get("home") is not None
-                       and self.position is not None and self._latest.get("attitude_euler") is not None):
+                       and self.position is not None and self._latest.get("attitude_euler") is not None
+                       and "armed" in self._latest):
                 remaining = deadline - loop.time()
                 if remaining <= 0:
                     raise NotHealthy(f"autopilot not healthy after {self.cfg.health_timeout_s:g} s "

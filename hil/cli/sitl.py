@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "and the subject's box to curiosity/VEHICLE/sim/truth, on the vehicle's clock; a query on "
         "curiosity/VEHICLE/sim/views answers with the scene's 180 disk views. The first line printed names "
         "the UDP port; with a scene a second names the Zenoh endpoint it listens on. Prints a status line "
-        "every few seconds; Ctrl-C or SIGTERM stops it. A MAVSDK client (curiosity fly, flight.vehicle.Vehicle) "
+        "every few seconds; Ctrl-C or SIGTERM stops it; SIGUSR1 stalls the camera (no frames) until the next SIGUSR1. A MAVSDK client (curiosity fly, flight.vehicle.Vehicle) "
         "or a ground station (MAVProxy, QGroundControl) flies it.",
     )
     p.add_argument("--speed", type=float, default=1.0, metavar="K",
@@ -240,6 +240,14 @@ def _run_vehicle(vehicle, args: argparse.Namespace) -> None:
         vehicle.stop()
 
 
+def _toggle_camera(harness) -> None:
+    """SIGUSR1: stall the camera (no frames) or start it again, for fault tests (docs/RELIABILITY.md)."""
+    paused = harness.camera_paused
+    paused.clear() if paused.is_set() else paused.set()
+    print(f"curiosity sitl: camera {'stalled (SIGUSR1)' if paused.is_set() else 'running again (SIGUSR1)'}",
+          flush=True)
+
+
 def _run_with_camera(vehicle, harness_cfg, args: argparse.Namespace) -> None:
     from hil.sim.harness import SitlHarness
 
@@ -252,6 +260,8 @@ def _run_with_camera(vehicle, harness_cfg, args: argparse.Namespace) -> None:
               f"over scene {harness_cfg.scene_seed}, zenoh listening on {harness_cfg.listen[0]} "
               f"({harness.keys.prefix}/camera/frame, sim/truth, sim/views); {describe(harness_cfg.security)}",
               flush=True)
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGUSR1, lambda *_: _toggle_camera(harness))
         next_status = time.monotonic() + args.status_every
         while args.duration is None or vehicle.t_s < args.duration:
             time.sleep(0.05)

@@ -23,8 +23,18 @@ clock from the daemon being free for the step (after a move, that includes waiti
 taken at the new grid point) to the command's end; the AP scoring after a step that trained (a SITL
 measurement, not part of flying) is left out of it.
 
-**Faults.** No frame for ``frame_timeout_s``: hold, log, and go on when frames return (give up
-and return home after ``LOST_CAMERA_GIVE_UP_S``). An operator reply that is malformed, for an
+**Faults** (docs/RELIABILITY.md tables each with its test). No frame for ``frame_timeout_s``:
+hold, log, and go on when frames return (give up and return home after
+``LOST_CAMERA_GIVE_UP_S``). MAVLink lost (no telemetry for ``LINK_STALE_S`` wall seconds, or a
+command unanswered): the policy pauses, the step under way is dropped and the log goes on (frames
+and notes; no stale locations); the vehicle's own failsafe holds, then returns (PX4's
+NAV_DLL_ACT). When the link is back and the vehicle is still holding, the mission resumes; if the
+failsafe already returned or landed it, the daemon follows it down and the mission ends (it never
+fights the failsafe); after ``LINK_GIVE_UP_S`` the daemon gives up and exits, the failsafe
+flying. Started with the vehicle already armed or in the air (a daemon killed and restarted
+mid-mission): no mission, it returns the vehicle home and lands, in a new log. A log that cannot
+be written (disk full): said once, loudly (stderr, the status text on systemd and Zenoh), the
+messages after it are counted as lost and the mission flies on. An operator reply that is malformed, for an
 unknown or expired request, or outside the image is rejected by the link, logged on
 ``/annotation/reply`` with its reason, and the mission goes on. Any other error returns the
 vehicle home before it is raised.
@@ -47,6 +57,7 @@ import numpy as np
 import zenoh
 
 from flight.timing import ACTION_NAMES, PLATFORMS, TimingConfig
+from flight.vehicle import CommandFailed, TelemetryLost, VehicleError
 from hil.link.frame import CameraFrame
 from hil.link.keys import VehicleKeys
 from hil.link.operator_link import Outcome, OperatorLink, Rejection
@@ -60,6 +71,11 @@ log = logging.getLogger("hil.mission")
 
 LOST_CAMERA_GIVE_UP_S = 60.0
 """Wall seconds without frames after which the daemon stops waiting and returns home."""
+LINK_STALE_S = 2.0
+"""Wall seconds without any MAVLink telemetry that count as a lost link (MAVSDK heartbeats once a
+wall second; the SITL streams telemetry at tens of hertz)."""
+LINK_GIVE_UP_S = 120.0
+"""Wall seconds the daemon waits for a lost MAVLink link before it gives up (the failsafe flies)."""
 VIEWS_TIMEOUT_S = 30.0
 """Wall seconds to wait for the SITL's ``sim/views`` answer."""
 
@@ -89,6 +105,12 @@ class MissionResult:
     """Wall seconds spent in the MCAP writer's calls (on the log's own thread)."""
     log_errors: int = 0
     """Log calls that failed (logged; the mission went on)."""
+    log_failure: str | None = None
+    """The first log failure (a full disk), said loudly; None while the log is written."""
+    link_losses: list[tuple[float, str]] = field(default_factory=list)
+    """Per MAVLink loss: (wall seconds until the link was back, what the mission then did)."""
+    recovered: bool = False
+    """The daemon found the vehicle already armed or in the air and only brought it home."""
     decision_parts_ms: list[tuple[float, float, float, float]] = field(default_factory=list)
     """Per step: (waiting for the loop, JPEG decode and view, the decision's compute in its thread,
     the decision's await in all), wall ms: where a slow decision's time went."""
@@ -102,6 +124,7 @@ class MissionResult:
         """The figures ``curiosity bench daemon`` reads (``curiosity fly --stats FILE``)."""
         return {"log_path": str(self.log_path), "steps": len(self.steps), "p0": self.p0, "ap": self.ap,
                 "clicks": self.clicks, "won": self.won, "frames_received": self.frames_received,
+                "log_failure": self.log_failure, "link_losses": self.link_losses, "recovered": self.recovered,
                 "frames_dropped": self.frames_dropped, "rejections": self.rejections,
                 "requests_sent": self.requests_sent, "decision_ms": self.decision_ms,
                 "frame_age_ms": self.frame_age_ms, "log_errors": self.log_errors,
@@ -117,11 +140,13 @@ class BackgroundLog:
     the loop (and a decision) for tens of milliseconds. The wall time of every call adds up in
     ``MissionResult.log_write_s``. A call that fails is logged and counted
     (``MissionResult.log_errors``); the mission goes on, since flying safely matters more than a
-    record. :meth:`drain` waits for every call made so far.
+    record. A failure of the file itself (``OSError``: a full disk, a file-size limit) is said once,
+    loudly, and passed to ``on_fail(exc)`` (on this thread); every later call fails the same way and
+    is only counted. :meth:`drain` waits for every call made so far.
     """
 
-    def __init__(self, mlog, result: "MissionResult"):
-        self._mlog, self._result = mlog, result
+    def __init__(self, mlog, result: "MissionResult", on_fail=None):
+        self._mlog, self._result, self._on_fail = mlog, result, on_fail
         self.path = mlog.path
         self._exec = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="mission-log")
 
@@ -129,7 +154,15 @@ class BackgroundLog:
         t0 = time.perf_counter()
         try:
             method(*args, **kw)
-        except Exception as exc:        # a bad record or a full disk: say so, keep flying
+        except OSError as exc:          # the file: a full disk. Say so once, keep flying
+            self._result.log_errors += 1
+            if self._result.log_failure is None:
+                self._result.log_failure = f"{type(exc).__name__}: {exc}"
+                log.error("THE MISSION LOG FAILED: %s: %s; flying on, the messages from now on are lost",
+                          self.path, exc)
+                if self._on_fail is not None:
+                    self._on_fail(exc)
+        except Exception as exc:        # a bad record: say so, keep flying
             self._result.log_errors += 1
             log.error("mission log: %s failed: %s", method.__name__, exc)
         finally:
@@ -158,7 +191,7 @@ class Daemon:
         self.keys = VehicleKeys(cfg.vehicle)
         self.session = session
         self.result = MissionResult(Path(mission_log.path))
-        self.mlog = BackgroundLog(mission_log, self.result)
+        self.mlog = BackgroundLog(mission_log, self.result, on_fail=self._log_failed_threadsafe)
         self.loop = asyncio.get_running_loop()
         self.views = scene_views
         self.profile = PLATFORMS[cfg.profile_name]
@@ -219,6 +252,18 @@ class Daemon:
     def _log_presence(self, online: frozenset[str]) -> None:
         self.mlog.log(self._now_ns(), f"operators online: {', '.join(sorted(online)) or 'none'}", name="hil.link")
 
+    def _log_failed_threadsafe(self, exc: BaseException) -> None:
+        self.loop.call_soon_threadsafe(self._log_failed, exc)
+
+    def _log_failed(self, exc: BaseException) -> None:
+        """The log's file failed (on the loop): the status says so from now on (``_log_warning``)."""
+        self._say(self._phase, f"{self._status_text}{self._log_warning}")
+
+    @property
+    def _log_warning(self) -> str:
+        f = self.result.log_failure
+        return "" if f is None else f" · MISSION LOG FAILED ({f[:80]}): not recording"
+
     def _now_ns(self) -> int:
         t = self.vehicle.vehicle_time_s if self.vehicle is not None else float("nan")
         return _ns(t) if t == t else 0
@@ -230,10 +275,10 @@ class Daemon:
     async def _log_vehicle(self) -> None:
         for tick in itertools.count():
             p = self.vehicle.position
-            if p is not None:
+            if p is not None and self.vehicle.telemetry_age_s < 1.0:     # no stale fixes while the link is lost
                 self.mlog.vehicle_location(self._now_ns(), lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
                                            alt_m=p.absolute_altitude_m)
-            self.rate.sample(self.loop.time(), self.vehicle.vehicle_time_s)
+                self.rate.sample(self.loop.time(), self.vehicle.vehicle_time_s)
             if tick % 2:
                 self._publish_status()
             await asyncio.sleep(0.5)
@@ -309,13 +354,23 @@ class Daemon:
             vehicle.place_disk(*default_disk_origin(*vehicle.home, self.views.disk))
         else:
             vehicle.place_disk(*cfg.origin)
-        self._say("waiting", f"ready: scene {self.views.scene_seed}, P_0 {res.p0:.3f}, waiting for an operator",
-                  ready=True)
+        airborne = vehicle.armed or vehicle.in_air
+        if airborne:        # a daemon killed mid-mission and restarted: bring the vehicle home, fly nothing
+            res.recovered = True
+            self._note(f"the vehicle is already {'in the air' if vehicle.in_air else 'armed'} (mode "
+                       f"{self._mode_name()}): a mission ended without landing; not flying one, returning it home",
+                       "warning")
+            self._say("returning", "found the vehicle in the air: returning it home, no mission", ready=True)
+        else:
+            self._say("waiting", f"ready: scene {self.views.scene_seed}, P_0 {res.p0:.3f}, waiting for an operator",
+                      ready=True)
         logger = asyncio.create_task(self._log_vehicle(), name="mission.log.vehicle")
         try:
-            if not await self.link.wait_for_operator(cfg.operator_wait_s):
+            if airborne:
+                pass
+            elif not await self.link.wait_for_operator(cfg.operator_wait_s):
                 self._note(f"no operator online after {cfg.operator_wait_s:g} s: flying, asking nobody", "warning")
-            if not self._stop.is_set():
+            if not self._stop.is_set() and not airborne:
                 self._say("taking_off", "taking off")
                 await vehicle.arm()
                 await vehicle.takeoff(self.views.disk.h_m)
@@ -366,10 +421,19 @@ class Daemon:
             frame = await self._wait_frame(after_seq)
             if frame is None:
                 raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
-            rec = await self._step(frame, ready_wall, ready_vehicle_s)
+            try:
+                rec = await self._step(frame, ready_wall, ready_vehicle_s)
+            except VehicleError as exc:
+                if not self._link_lost(exc):
+                    raise
+                if await self._ride_out_link_loss(exc):
+                    after_seq = None
+                    continue
+                break
             res.steps.append(rec)
             self._say("flying", f"step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); AP {rec.ap:.3f} "
-                                 f"(P_0 {rec.p0:.3f}); {rec.clicks} clicks; {rec.t_elapsed_s:.0f} of {cfg.seconds:g} s")
+                                 f"(P_0 {rec.p0:.3f}); {rec.clicks} clicks; {rec.t_elapsed_s:.0f} of {cfg.seconds:g} s"
+                                 f"{self._log_warning}")
             if self._on_step is not None:
                 self._on_step(rec)
             res.ap, res.clicks = rec.ap, rec.clicks
@@ -380,6 +444,39 @@ class Daemon:
             # After a move the next decision needs a frame taken at the new grid point: one newer than
             # any that had arrived by then. After a stay or a request the newest frame will do.
             after_seq = self._arrival_seq if rec.kind == "move" else None
+
+    def _mode_name(self) -> str:
+        mode = self.vehicle.flight_mode
+        return "unknown" if mode is None else str(getattr(mode, "name", mode))
+
+    def _link_lost(self, exc: VehicleError) -> bool:
+        """Whether a flight error means the MAVLink link is gone (rather than a refusal)."""
+        if isinstance(exc, TelemetryLost):
+            return True
+        return (isinstance(exc, CommandFailed) and getattr(exc.result, "name", "") in ("TIMEOUT", "NO_SYSTEM",
+                                                                                       "CONNECTION_ERROR")
+                or self.vehicle.telemetry_age_s > LINK_STALE_S)
+
+    async def _ride_out_link_loss(self, exc: VehicleError) -> bool:
+        """The link is lost: pause the policy until it is back. True: resume the mission (the vehicle
+        held); False: the failsafe returned or landed the vehicle, so the mission is over."""
+        v = self.vehicle
+        lost_wall = self.loop.time()
+        self._note(f"MAVLink link lost ({exc}): policy paused; the vehicle's failsafe holds, then returns", "warning")
+        self._say("holding", f"MAVLink link lost: policy paused, waiting for the link{self._log_warning}")
+        if not await v.wait_link(LINK_GIVE_UP_S):
+            self.result.link_losses.append((self.loop.time() - lost_wall, "gave up"))
+            raise TelemetryLost(f"no MAVLink telemetry for {LINK_GIVE_UP_S:g} s: giving up, the vehicle's "
+                                "failsafe flies it") from exc
+        down_s, mode = self.loop.time() - lost_wall, self._mode_name()
+        if v.armed and mode not in ("RETURN_TO_LAUNCH", "LAND"):
+            self.result.link_losses.append((down_s, "resumed"))
+            self._note(f"MAVLink link back after {down_s:.1f} s; the vehicle was holding ({mode}): resuming the mission")
+            return True
+        self.result.link_losses.append((down_s, "landed"))
+        self._note(f"MAVLink link back after {down_s:.1f} s; the failsafe had the vehicle in {mode}"
+                   f"{'' if v.armed else ', disarmed'}: following it down, the mission is over", "warning")
+        return False
 
     async def _wait_frame(self, after_seq: int | None) -> CameraFrame | None:
         frame = await self.frames.next(after_seq, self.cfg.frame_timeout_s)
@@ -452,10 +549,16 @@ class Daemon:
         else:  # move: fly while the round runs; the tracker follows the frames on the way
             goto = asyncio.create_task(v.goto_grid(*cmd.target), name="mission.goto")
             rnd = asyncio.create_task(self._round(view, cmd.train_box)) if cmd.train_box is not None else None
-            while not goto.done():
-                seq = await self._follow(seq)
-                await asyncio.wait({goto}, timeout=0.05)
-            await goto
+            try:
+                while not goto.done():
+                    seq = await self._follow(seq)
+                    await asyncio.wait({goto}, timeout=0.05)
+                await goto
+            except BaseException:       # the link went (or a stop): no round left running unawaited
+                if rnd is not None:
+                    rnd.cancel()
+                    await asyncio.gather(rnd, return_exceptions=True)
+                raise
             self._arrival_seq = self.frames.newest.seq if self.frames.newest is not None else seq
             if rnd is not None:
                 await rnd
@@ -612,9 +715,25 @@ def route_mavsdk_logs() -> None:
 
 
 def mission_log_path(cfg: DaemonConfig) -> Path:
+    """``log.path``, or a new file in ``log.dir`` named by the time (``-2``, ``-3`` … after it when a
+    restarted daemon starts within the same second: a log is never reused)."""
     if cfg.log_path is not None:
         return Path(cfg.log_path)
-    return Path(cfg.log_dir) / time.strftime("mission-%Y%m%d-%H%M%S.mcap")
+    stem = time.strftime("mission-%Y%m%d-%H%M%S")
+    path = Path(cfg.log_dir) / f"{stem}.mcap"
+    for n in itertools.count(2):
+        if not path.exists():
+            return path
+        path = path.with_name(f"{stem}-{n}.mcap")
+
+
+def _close_log(mlog) -> None:
+    """Close the mission log; a file that cannot be finished (a full disk) is said, not raised: the
+    vehicle has landed by now and what was flushed stays readable (``logs.reader``)."""
+    try:
+        mlog.close()
+    except OSError as exc:
+        log.error("THE MISSION LOG could not be finished: %s: %s (readable up to its last flush)", mlog.path, exc)
 
 
 async def fly(cfg: DaemonConfig, on_step=None, on_daemon=None) -> MissionResult:
@@ -642,12 +761,14 @@ async def fly(cfg: DaemonConfig, on_step=None, on_daemon=None) -> MissionResult:
         with contextlib.ExitStack() as stack:
             if live is not None:
                 stack.callback(live.close)
-            mlog = stack.enter_context(MissionLog(path, metadata=metadata, mirror=live))
+            mlog = MissionLog(path, metadata=metadata, mirror=live)
+            stack.callback(_close_log, mlog)
             notifier = Notifier()
             daemon = Daemon(cfg, session, mlog, views, on_step=on_step, notifier=notifier)
             if on_daemon is not None:
                 on_daemon(daemon)
-            vehicle = Vehicle(VehicleConfig(url=cfg.url, cruise_speed_mps=cfg.s_a_mps, disk=views.disk))
+            vehicle = Vehicle(VehicleConfig(url=cfg.url, cruise_speed_mps=cfg.s_a_mps, disk=views.disk,
+                                            stale_telemetry_s=LINK_STALE_S))
             try:
                 return await daemon.run(vehicle)
             finally:

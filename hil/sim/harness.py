@@ -116,6 +116,8 @@ class SitlHarness:
         self._thread: threading.Thread | None = None
         self._stack = contextlib.ExitStack()
         self._stopped = False
+        self.camera_paused = threading.Event()
+        """Set: the camera publishes nothing, as a stalled camera (``curiosity sitl``: SIGUSR1 toggles it)."""
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> "SitlHarness":
@@ -204,6 +206,10 @@ class SitlHarness:
         tick = math.ceil(vehicle.t_s / period_s - 1e-9)
         last_wall = -math.inf
         while not self._stop.is_set():
+            if self.camera_paused.is_set():      # a stalled camera (fault tests): no frames, ticks pass
+                self._stop.wait(0.02)
+                tick = max(tick, math.floor(vehicle.t_s / period_s + 1e-9) + 1)
+                continue
             due_s = tick * period_s
             now_s = vehicle.t_s
             if now_s < due_s - 1e-9:
