@@ -110,3 +110,63 @@ def test_link_lost_twice_and_a_stalled_camera(tmp_path):
     # and logged no stale vehicle locations while the link was down (none after 1 s into a cut)
     for t0, t1 in ((t_cut1, t_back1), (t_cut2, t_back2)):
         assert not [t for t, _ in log.messages["/vehicle/location"] if (t0 + SPEED) * 1e9 < t < t1 * 1e9]
+
+
+@pytest.mark.slow
+def test_a_daemon_killed_mid_mission_and_restarted(tmp_path):
+    """SIGKILL mid-mission: the vehicle's own failsafe holds (NAV_DLL_ACT=1 here, so that the restarted
+    daemon finds it still in the air; the default return is shown above); the killed run's log reads
+    up to at most its last second; the restarted daemon starts a new log, flies no mission and brings
+    the vehicle home."""
+    import math
+
+    port, sitl_ep, daemon_ep = _free_udp_port(), free_endpoint(), free_endpoint()
+    relay = MavlinkRelay(port)
+    logs = tmp_path / "logs"
+    config = tmp_path / "daemon.toml"
+    config.write_text(_config(tmp_path).read_text() + f"[log]\ndir = '{logs}'\n")
+    sitl = daemon = again = None
+
+    def files():
+        return sorted(logs.glob("*.mcap"))
+
+    try:
+        sitl = start_sitl(tmp_path, SPEED, relay, sitl_ep, ("NAV_DLL_ACT=1",))
+        daemon = start_fly(tmp_path, "daemon", config, port, daemon_ep, [sitl_ep])
+        wait_wall(lambda: files() and steps_in(files()[0]) >= 3, 180, "three steps")
+        killed = files()[0]
+        t_kill = relay.t_s
+        os.killpg(daemon.proc.pid, signal.SIGKILL)
+        daemon.proc.wait(timeout=10)
+        relay.wait_for(lambda: relay.said("holding", t_kill) is not None, 40, "the failsafe's hold", SPEED)
+        t_hold = relay.said("holding", t_kill)
+        relay.wait_for(lambda: relay.t_s >= t_hold + 6.0, 30, "6 s of holding", SPEED)
+        assert relay.armed and relay.spread_m(t_hold + 1.0, relay.t_s) < 0.5
+
+        again = start_fly(tmp_path, "daemon-again", config, port, daemon_ep, [sitl_ep])
+        assert again.proc.wait(timeout=300) == 0, (tmp_path / "daemon-again.log").read_text()[-3000:]
+        relay.wait_for(lambda: not relay.armed, 120, "disarm", SPEED)
+    finally:
+        for p in (again, daemon, sitl):
+            if p is not None:
+                p.stop()
+        relay.close()
+    # the vehicle never flew off: from the failsafe's hold on (the goto under way at the kill ran on
+    # until then), never further from home than where it held; then landed home
+    after = [relay.offset_m(f) for f in relay.fixes if f[0] >= t_hold]
+    assert max(math.dist(p[:2], (0, 0)) for p in after) <= math.dist(after[0][:2], (0, 0)) + 1.0
+    north, east, up = after[-1]
+    assert abs(north) < 2.0 and abs(east) < 2.0 and up < 0.5
+
+    # the killed run's log: readable up to at most its last (wall) second before the kill
+    cut = read_log(killed, topics=("/camera/image", "/log", "/policy/step", "/vehicle/location"))
+    assert not cut.complete and cut.error
+    last_s = max(t for msgs in cut.messages.values() for t, _ in msgs) / 1e9
+    assert t_kill - last_s <= SPEED * 1.0 + 0.3, (t_kill, last_s)
+    assert len(cut.messages["/policy/step"]) >= 3
+    # the restarted daemon: a new, complete log; no step; said why
+    assert len(files()) == 2
+    new = read_log(files()[1], topics=("/log",))
+    lines = [m["message"] for _, m in new.messages["/log"]]
+    assert new.complete and new.counts.get("/policy/step", 0) == 0
+    assert any("already in the air" in ln for ln in lines) and lines[-1] == "landed and disarmed"
