@@ -1,12 +1,15 @@
 """Fuzzing: random and mutated bytes never crash a decoder; only PayloadError, or a payload that is
-valid in every field (it re-encodes to the same thing)."""
+valid in every field (it re-encodes to the same thing). Cases per test: tests/fuzz/settings.py."""
 import json
 
-from hypothesis import HealthCheck, given, settings
+import pytest
+
+from hypothesis import given
 from hypothesis import strategies as st
 
 from hil.link import payloads as p
 from hil.link import status as vs
+from tests.fuzz.settings import FUZZ
 from tests.hil.link.peers import H, W, jpeg
 
 JPEG = jpeg()
@@ -22,8 +25,7 @@ VALID = {
 }
 ENCODE = {p.decode_request: p.encode_request, p.decode_reply: p.encode_reply,
           p.decode_truth: p.encode_truth, p.decode_frame: p.encode_frame, vs.decode_status: vs.encode_status}
-DECODERS = st.sampled_from(list(VALID))
-FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
 
 
 def check(decode, data: bytes) -> None:
@@ -38,15 +40,18 @@ def check(decode, data: bytes) -> None:
         assert box.x1 < box.x2 and box.y1 < box.y2
 
 
+PER_DECODER = pytest.mark.parametrize("decode", list(VALID), ids=lambda d: d.__name__)
+
+
+@PER_DECODER
 @FUZZ
-@given(DECODERS, st.binary(max_size=512))
+@given(data=st.binary(max_size=512))
 def test_random_bytes(decode, data):
     check(decode, data)
 
 
 @st.composite
-def mutated(draw):
-    decode = draw(DECODERS)
+def mutated(draw, decode):
     data = bytearray(VALID[decode])
     for _ in range(draw(st.integers(1, 4))):
         kind = draw(st.sampled_from(["flip", "set", "insert", "delete", "truncate"]))
@@ -61,13 +66,14 @@ def mutated(draw):
             del data[i:i + draw(st.integers(1, 8))]
         else:
             del data[i:]
-    return decode, bytes(data)
+    return bytes(data)
 
 
+@PER_DECODER
 @FUZZ
-@given(mutated())
-def test_mutated_bytes(case):
-    check(*case)
+@given(data=st.data())
+def test_mutated_bytes(decode, data):
+    check(decode, data.draw(mutated(decode)))
 
 
 JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
@@ -76,8 +82,9 @@ JSON = st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st
                     max_leaves=12)
 
 
+@pytest.mark.parametrize("decode", [p.decode_reply, p.decode_truth, vs.decode_status], ids=lambda d: d.__name__)
 @FUZZ
-@given(st.sampled_from([p.decode_reply, p.decode_truth]), st.data())
+@given(data=st.data())
 def test_json_fields_replaced_by_random_values(decode, data):
     obj = json.loads(VALID[decode])
     for key in data.draw(st.lists(st.sampled_from(sorted(obj) + ["extra"]), min_size=1, max_size=3)):
