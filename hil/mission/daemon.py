@@ -257,12 +257,12 @@ class Daemon:
 
     def _log_failed(self, exc: BaseException) -> None:
         """The log's file failed (on the loop): the status says so from now on (``_log_warning``)."""
-        self._say(self._phase, f"{self._status_text}{self._log_warning}")
+        self._say(self._phase, f"{self._log_warning}{self._status_text}")
 
     @property
     def _log_warning(self) -> str:
-        f = self.result.log_failure
-        return "" if f is None else f" · MISSION LOG FAILED ({f[:80]}): not recording"
+        """The status text's prefix once the log has failed (first: texts are cut at 200 characters)."""
+        return "" if self.result.log_failure is None else "MISSION LOG FAILED, not recording · "
 
     def _now_ns(self) -> int:
         t = self.vehicle.vehicle_time_s if self.vehicle is not None else float("nan")
@@ -431,9 +431,9 @@ class Daemon:
                     continue
                 break
             res.steps.append(rec)
-            self._say("flying", f"step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); AP {rec.ap:.3f} "
-                                 f"(P_0 {rec.p0:.3f}); {rec.clicks} clicks; {rec.t_elapsed_s:.0f} of {cfg.seconds:g} s"
-                                 f"{self._log_warning}")
+            self._say("flying", f"{self._log_warning}step {rec.index} {rec.kind} at ({rec.orbit}, {rec.angle}); "
+                                 f"AP {rec.ap:.3f} (P_0 {rec.p0:.3f}); {rec.clicks} clicks; "
+                                 f"{rec.t_elapsed_s:.0f} of {cfg.seconds:g} s")
             if self._on_step is not None:
                 self._on_step(rec)
             res.ap, res.clicks = rec.ap, rec.clicks
@@ -463,7 +463,7 @@ class Daemon:
         v = self.vehicle
         lost_wall = self.loop.time()
         self._note(f"MAVLink link lost ({exc}): policy paused; the vehicle's failsafe holds, then returns", "warning")
-        self._say("holding", f"MAVLink link lost: policy paused, waiting for the link{self._log_warning}")
+        self._say("holding", f"{self._log_warning}MAVLink link lost: policy paused, waiting for the link")
         if not await v.wait_link(LINK_GIVE_UP_S):
             self.result.link_losses.append((self.loop.time() - lost_wall, "gave up"))
             raise TelemetryLost(f"no MAVLink telemetry for {LINK_GIVE_UP_S:g} s: giving up, the vehicle's "
