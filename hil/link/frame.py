@@ -53,7 +53,7 @@ def _checked(frame: CameraFrame) -> CameraFrame:
             raise PayloadError(name, f"must hold {n} numbers")
         for i, v in enumerate(values):
             as_float(v, f"{name}[{i}]")
-    norm = math.sqrt(sum(float(q) ** 2 for q in frame.orientation_wxyz))
+    norm = math.hypot(*(float(q) for q in frame.orientation_wxyz))   # no overflow for huge components
     if abs(norm - 1.0) > 1e-3:
         raise PayloadError("orientation_wxyz", f"must be a unit quaternion, norm is {norm:.6g}")
     as_int(frame.width_px, "width_px", 1, MAX_DIM_PX)

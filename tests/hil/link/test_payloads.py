@@ -173,6 +173,7 @@ def frame_bytes(**over) -> bytes:
     (dict(pos=(0.0, math.inf, 0.0)), "position_enu_m[1]"),
     (dict(q=(1.0, 1.0, 0.0, 0.0)), "orientation_wxyz"),
     (dict(q=(math.nan, 0.0, 0.0, 0.0)), "orientation_wxyz[0]"),
+    (dict(q=(1e200, 0.0, 0.0, 0.0)), "orientation_wxyz"),   # found by the 10,000-case fuzz: its square overflowed
     (dict(w=0), "width_px"),
     (dict(h=H + 2), "jpeg"),
     (dict(jpeg=b"not a jpeg"), "jpeg"),
