@@ -113,7 +113,8 @@ class Trainer:
         self.validator = Validator(cfg)
         self.loop = {"env_steps": 0, "phases": 0, "episodes": 0, "wall_s": 0.0, "metrics_bytes": 0,
                      "window": [], "log_episodes": [], "log_updates": {k: [] for k in UPDATE_STATS},
-                     "baselines": None, "best_score": -math.inf, "last_eval": None, "last_eval_step": -1}
+                     "baselines": None, "best_score": -math.inf, "last_eval": None, "last_eval_step": -1,
+                     "commits": []}
         self.metrics_path = self.out / "metrics.jsonl"
         self._t_sitting = time.perf_counter()
         saved = None
@@ -133,6 +134,10 @@ class Trainer:
             except BaseException:
                 self.pool.close()
                 raise
+        # the code each sitting ran (taken now: the checkout may change while a run goes on)
+        self._commit = commit()
+        self.loop["commits"] = [*self.loop.get("commits", []), {"env_steps": self.loop["env_steps"],
+                                                                 "commit": self._commit}]
 
     def _make_pool(self):
         if self.cfg.actor_procs == 0:
@@ -186,7 +191,7 @@ class Trainer:
         return {"made_by": "curiosity train", "platform": cfg.platform, "w_n": cfg.w_n,
                 "wn_range": list(cfg.wn_range) if cfg.wn_range else None, "network": cfg.network,
                 "env_steps": loop["env_steps"], "updates": self.learner.updates, "episodes": loop["episodes"],
-                "wall_s": round(self._wall(), 1), "commit": commit(),
+                "wall_s": round(self._wall(), 1), "commit": self._commit, "commits": self.loop["commits"],
                 "validation": loop["last_eval"], "validation_step": loop["last_eval_step"], "config": cfg.to_dict()}
 
     def _export(self, name: str) -> None:

@@ -90,6 +90,9 @@ def test_resumed_run_continues_bit_exactly(tmp_path):
     train(tiny(eval_every=300), halves, resume=True, progress=False)
     a_state, a_arrays = final_state(whole)
     b_state, b_arrays = final_state(halves)
+    # the code of each sitting is recorded: one sitting against two, else the same
+    assert [c["env_steps"] for c in a_state["loop"].pop("commits")] == [0]
+    assert [c["env_steps"] for c in b_state["loop"].pop("commits")] == [0, 200]
     assert_same(a_state, b_state)
     assert_same(a_arrays, b_arrays, "replay")
     assert metrics(whole) == metrics(halves)
