@@ -21,6 +21,7 @@ BENCHES = {
     "sitl": "flight.sitl.bench",
     "daemon": "hil.mission.bench",
     "agent": "policy.train.bench",
+    "soak": "hil.mission.soak",
 }
 
 

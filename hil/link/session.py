@@ -136,6 +136,11 @@ def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Zenoh 1.10's shared-memory transport (on by default between peers of one host: a 16 MiB pool per
+    # publishing peer, for messages over 3 KB) leaves a departed peer's pool mapped in the peers that
+    # stayed: ~16-19 MB more resident memory in a long-running operator per daemon run whose requests
+    # it received (docs/BENCHMARKS.md, soak). Loopback TCP copies instead.
+    conf.insert_json5("transport/shared_memory/enabled", "false")
     listen = [check_endpoint(e) for e in list(listen) or [MESH_ENDPOINT]]
     connect = [check_endpoint(e) for e in connect]
     if security is not None:

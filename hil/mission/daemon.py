@@ -34,10 +34,10 @@ fights the failsafe); after ``LINK_GIVE_UP_S`` the daemon gives up and exits, th
 flying. Started with the vehicle already armed or in the air (a daemon killed and restarted
 mid-mission): no mission, it returns the vehicle home and lands, in a new log. A log that cannot
 be written (disk full): said once, loudly (stderr, the status text on systemd and Zenoh), the
-messages after it are counted as lost and the mission flies on. An operator reply that is malformed, for an
-unknown or expired request, or outside the image is rejected by the link, logged on
-``/annotation/reply`` with its reason, and the mission goes on. Any other error returns the
-vehicle home before it is raised.
+messages after it are counted as lost and the mission flies on. An operator reply that is
+malformed, for an unknown or expired request, or outside the image is rejected by the link,
+logged on ``/annotation/reply`` with its reason, and the mission goes on. Any other error returns
+the vehicle home before it is raised.
 """
 from __future__ import annotations
 
@@ -418,10 +418,10 @@ class Daemon:
                 log.error("fault injection: the decision loop freezes the event loop now")
                 time.sleep(3600.0)       # CURIOSITY_FAULT_FREEZE_AFTER_STEPS: tests of the watchdog
             ready_wall, ready_vehicle_s = self.loop.time(), self.vehicle.vehicle_time_s
-            frame = await self._wait_frame(after_seq)
-            if frame is None:
-                raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
             try:
+                frame = await self._wait_frame(after_seq)
+                if frame is None:
+                    raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
                 rec = await self._step(frame, ready_wall, ready_vehicle_s)
             except VehicleError as exc:
                 if not self._link_lost(exc):

@@ -34,3 +34,49 @@ def test_sessions_close_on_exit_and_need_an_endpoint():
     with pytest.raises(ValueError, match="at least one"):
         with open_session():
             pass
+
+
+_STAYING_PEER = """
+import sys, time
+from hil.link.session import open_session
+with open_session(listen=[sys.argv[1]]) as s:
+    sub = s.declare_subscriber("curiosity/test/big", lambda sample: bytes(sample.payload.to_bytes()))
+    print("up", flush=True)
+    time.sleep(120)
+"""
+
+
+def test_peers_that_come_and_go_leave_no_memory_behind_in_the_peer_that_stays():
+    """Zenoh 1.10's shared-memory transport (on by default) left each departed peer's 16 MiB pool
+    mapped in the peer that stayed: the soak's operator grew ~19 MB per daemon run. Sessions here
+    have it off. The staying peer runs in its own process (its resident memory is measured); peers
+    come, send 30 messages of 21 kB (over the 3 kB threshold) over real loopback TCP, and go."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    endpoint = free_endpoint()
+    proc = subprocess.Popen([sys.executable, "-c", _STAYING_PEER, endpoint], stdout=subprocess.PIPE, text=True)
+
+    def rss_mb():
+        with open(f"/proc/{proc.pid}/status") as f:
+            return next(int(line.split()[1]) / 1024 for line in f if line.startswith("VmRSS:"))
+
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        after = []
+        for _ in range(4):
+            with open_session(connect=[endpoint]) as peer:
+                time.sleep(0.5)
+                pub = peer.declare_publisher("curiosity/test/big")
+                for _ in range(30):
+                    pub.put(os.urandom(21_000))
+                    time.sleep(0.02)
+                time.sleep(0.3)
+            time.sleep(0.5)
+            after.append(rss_mb())
+    finally:
+        proc.kill()
+        proc.wait()
+    assert after[-1] - after[0] < 6.0, after        # with the pools kept: ≈ 19 MB more per peer
