@@ -92,6 +92,8 @@ def test_link_lost_twice_and_a_stalled_camera(tmp_path):
     assert abs(north) < 2.0 and abs(east) < 2.0 and up < 0.5, "not landed at home"
 
     stats = json.loads(stats_path.read_text())
+    print(f"hold {t_hold1 - last_hb:.1f} s after the last heartbeat; return {t_rtl2 - t_hold2:.1f} s after "
+          f"the hold; link losses (wall s, outcome) {stats['link_losses']}")
     assert [what for _, what in stats["link_losses"]] == ["resumed", "landed"]
     log = read_log(log_path, topics=("/log", "/camera/image", "/vehicle/location", "/policy/step"))
     assert log.complete
@@ -162,6 +164,8 @@ def test_a_daemon_killed_mid_mission_and_restarted(tmp_path):
     cut = read_log(killed, topics=("/camera/image", "/log", "/policy/step", "/vehicle/location"))
     assert not cut.complete and cut.error
     last_s = max(t for msgs in cut.messages.values() for t, _ in msgs) / 1e9
+    print(f"killed log: newest message {t_kill - last_s:.2f} vehicle s ({(t_kill - last_s) / SPEED:.2f} wall s) "
+          "before the kill")
     assert t_kill - last_s <= SPEED * 1.0 + 0.3, (t_kill, last_s)
     assert len(cut.messages["/policy/step"]) >= 3
     # the restarted daemon: a new, complete log; no step; said why
