@@ -24,7 +24,7 @@ def add_parser(sub) -> None:
         "with the paper's ITB_t and ITB_u for the whole episode and the first minute.")
     p.add_argument("--policy", default="heuristic",
                    help="random | heuristic | PATH of an agent checkpoint file (policy.agent.save_agent's "
-                        "format; played greedily on its Q-values; no trained agent ships yet). Default: heuristic")
+                        "format; played greedily on its Q-values; shipped: policy/checkpoints/agent_A_wn0.pt). Default: heuristic")
     p.add_argument("--platform", choices=["A", "B"], default=None,
                    help="A: 2.5 m/s, t_train 0.305 s; B: 10 m/s, 2.5 s (default: an agent's card's platform, else A)")
     p.add_argument("--wn", type=float, default=0.0, help="w_n, the weight of the annoyance penalty (default 0)")
