@@ -85,9 +85,10 @@ def test_mavproxy_reads_mode_parameters_and_empty_plans(mavproxy_and_vehicle):
     gcs.expect(rf"Received {len(v.params)} parameters")
     gcs.send("param show MIS_TAKEOFF_ALT", "param show COM_DL_LOSS_T", "param show COM_DISARM_PRFLT",
              "wp list", "fence list", "rally list", "long DO_SET_MODE 1 4 4")
-    assert float(gcs.expect(r"MIS_TAKEOFF_ALT\s+(\S+)").group(1)) == 30.0
-    assert gcs.expect(r"COM_DL_LOSS_T\s+(\S+)").group(1) == "10"  # INT32, packed byte for byte
-    assert float(gcs.expect(r"COM_DISARM_PRFLT\s+(\S+)").group(1)) == 10.0
+    # a number only: MAVProxy's prompt ("LOITER>") may follow the value with no newline between
+    assert float(gcs.expect(r"MIS_TAKEOFF_ALT\s+([-+0-9.eE]+)").group(1)) == 30.0
+    assert gcs.expect(r"COM_DL_LOSS_T\s+([-+0-9.eE]+)").group(1) == "10"  # INT32, packed byte for byte
+    assert float(gcs.expect(r"COM_DISARM_PRFLT\s+([-+0-9.eE]+)").group(1)) == 10.0
     for items in ("waypoints", "fence items", "rally items"):
         gcs.expect(rf"Requesting 0 {items}")
     # DO_SET_MODE AUTO.MISSION (its "mode MISSION" passes PX4's mode tuple as one float and fails):
