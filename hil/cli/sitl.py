@@ -3,6 +3,7 @@ with ``--scene-seed``, its camera over that scene on Zenoh (``hil.sim.harness``)
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import signal
 import sys
@@ -16,9 +17,24 @@ class _Terminated(Exception):
     """SIGTERM arrived: stop cleanly, as for Ctrl-C."""
 
 
+STOP_LIMIT_S = 12.0
+"""Clean-up after SIGTERM or SIGINT gets this long; past it every thread's stack goes to stderr and the
+process exits 1, so a hung shutdown names where it hung instead of waiting for a SIGKILL."""
+
+
+def _arm_stop_watchdog() -> None:
+    faulthandler.dump_traceback_later(STOP_LIMIT_S, exit=True, file=sys.stderr)
+
+
 def _on_sigterm(signum, frame) -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)     # one is enough: let the clean-up run
+    _arm_stop_watchdog()
     raise _Terminated()
+
+
+def _on_sigint(signum, frame) -> None:
+    _arm_stop_watchdog()
+    raise KeyboardInterrupt
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -196,6 +212,7 @@ def run(args: argparse.Namespace) -> int:
           f"physics {1.0 / cfg.dynamics.dt_s:.0f} Hz", flush=True)
     in_main = threading.current_thread() is threading.main_thread()   # signal handlers live there only
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    previous_int = signal.signal(signal.SIGINT, _on_sigint) if in_main else None
     try:
         if harness_cfg is None:
             _run_vehicle(vehicle, args)
@@ -206,6 +223,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
+            faulthandler.cancel_dump_traceback_later()
     return 0
 
 

@@ -65,9 +65,33 @@ def test_the_command_line_serves_frames_and_stops_cleanly(sig, code):
         assert frames[-1].stamp_s > frames[0].stamp_s
         t0 = time.monotonic()
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=15)
-        assert proc.returncode == code and time.monotonic() - t0 < 10.0
+        out, err = proc.communicate(timeout=20)      # a hung clean-up dumps its stacks and exits 1 at 12 s
+        assert proc.returncode == code, err[-4000:]
+        assert time.monotonic() - t0 < 10.0
         assert "Traceback" not in err, err[-2000:]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def test_a_hung_clean_up_names_where_it_hung_and_exits():
+    """The stop watchdog: a stop that never returns is cut at STOP_LIMIT_S with every thread's stack."""
+    code = ("import sys, time, hil.cli.sitl as s, hil.sim.harness as h\n"
+            "s.STOP_LIMIT_S = 1.0\n"
+            "h.SitlHarness.stop = lambda self: time.sleep(3600)\n"
+            "from hil.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, "sitl", "--speed", "2", "--local-port", "0",
+                             "--port", str(free_udp_port()), "--scene-seed", "10001",
+                             "--zenoh-listen", free_endpoint(), "--vehicle", "cli-hang", "--status-every", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        proc.stdout.readline(), proc.stdout.readline()
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 1
+        assert "most recent call first" in err and "<lambda>" in err, err[-2000:]
     finally:
         if proc.poll() is None:
             proc.kill()
