@@ -43,8 +43,9 @@ def add_parser(sub) -> None:
     p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot or ship")
     p.add_argument("--as", dest="ship_as", default=None, metavar="NAME",
                    help="with ship: the shipped name, policy/checkpoints/agent_NAME.pt (e.g. A_wn0, B_wn0, A_cond)")
-    p.add_argument("--which", choices=["best", "agent"], default="best",
-                   help="with ship: best.pt (the best validation score, the default) or agent.pt (the last)")
+    p.add_argument("--which", default="best", metavar="best|agent|STEP",
+                   help="with ship: best.pt (the best of the run's own validation checks, the default), agent.pt "
+                   "(the last) or the snapshot at env step STEP (DIR/snapshots/step_STEP.pt)")
     p.add_argument("--ship-dir", type=Path, default=None, help="with ship: where to write (default policy/checkpoints)")
     p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
                    "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
@@ -80,14 +81,14 @@ def run(args) -> int:
     if args.what == "ship":
         import re
 
-        from policy.train.export import SHIP_DIR, ship_agent
+        from policy.train.export import SHIP_DIR, agent_file, ship_agent
         if args.dir is None or not args.ship_as or not re.fullmatch(r"[A-Za-z0-9_.-]{1,40}", args.ship_as):
             raise UsageError("train ship needs the run directory and a name: curiosity train ship DIR --as A_wn0")
         try:
             dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which)
         except (FileNotFoundError, ValueError) as exc:
             raise UsageError(str(exc)) from None
-        print(f"shipped {args.dir / (args.which + '.pt')} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "
+        print(f"shipped {agent_file(args.dir, args.which)} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "
               f"precision) with {dest.with_suffix('.json').name}")
         return 0
     if args.dir is not None:

@@ -147,6 +147,11 @@ class TrainConfig:
     evaluation seeds)."""
     eval_seconds: float = 60.0
     """Elapsed time per validation episode (ours: the first minute, where the issue's bar is hardest)."""
+    snapshots: bool = True
+    """Keep every evaluated agent as ``DIR/snapshots/step_<env steps>.pt`` (ours: Agent A0's best by
+    its own 4-scene, 1-minute check lost to the heuristic on 10 other validation scenes, and its last
+    was worse; with snapshots the shipped one is chosen afterwards on more validation scenes,
+    ``scripts/validate_agents.py``, and shipped with ``curiosity train ship DIR --which STEP``)."""
     checkpoint_every: int = 20_000
     """Env steps between checkpoints (ours: a full replay's checkpoint takes ≈ 12 s to write, 2 %
     of the ≈ 10 minutes these steps take; a Ctrl-C also checkpoints)."""

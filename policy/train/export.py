@@ -41,21 +41,38 @@ def commit() -> str | None:
 def export_agent(path: str | Path, net: CuriosityNet, card: dict, half: bool = False) -> Path:
     """Write the agent file and its card; the agent file's path."""
     path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     save_agent(path, net, meta={k: card[k] for k in ("platform", "w_n", "wn_range", "env_steps") if k in card},
                half=half)
     atomic_write(card_path(path), (json.dumps(card, indent=1, default=float) + "\n").encode())
     return path
 
 
-def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best") -> Path:
-    """Write run ``run_dir``'s ``which`` agent ("best" or "agent") to ``dest`` in half precision,
-    its card beside it with where it came from; the path written."""
-    if which not in ("best", "agent"):
-        raise ValueError(f"which must be 'best' or 'agent', got {which!r}")
-    run_dir, dest = Path(run_dir), Path(dest)
-    src = run_dir / f"{which}.pt"
+def agent_file(run_dir: str | Path, which: str) -> Path:
+    """Run ``run_dir``'s agent file named by ``which``: "best", "agent" (the last) or the env step of a
+    snapshot (``TrainConfig.snapshots``)."""
+    run_dir = Path(run_dir)
+    if which in ("best", "agent"):
+        src = run_dir / f"{which}.pt"
+    elif which.isdigit():
+        from policy.train.loop import snapshot_name
+        src = run_dir / f"{snapshot_name(int(which))}.pt"
+        if not src.exists():
+            kept = sorted(p.stem.removeprefix("step_").lstrip("0") for p in (run_dir / "snapshots").glob("step_*.pt"))
+            raise FileNotFoundError(f"{src} does not exist: {run_dir} keeps snapshots at env steps "
+                                    f"{', '.join(kept) or '(none)'}")
+    else:
+        raise ValueError(f"which must be 'best', 'agent' or a snapshot's env step, got {which!r}")
     if not src.exists():
         raise FileNotFoundError(f"{src} does not exist: is {run_dir} a training run (curiosity train --out DIR)?")
+    return src
+
+
+def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best") -> Path:
+    """Write run ``run_dir``'s ``which`` agent (:func:`agent_file`) to ``dest`` in half precision,
+    its card beside it with where it came from; the path written."""
+    run_dir, dest = Path(run_dir), Path(dest)
+    src = agent_file(run_dir, which)
     net, _ = load_agent(src)
     card = json.loads(card_path(src).read_text())
     card["shipped"] = {"from": str(run_dir), "which": which, "half": True, "commit": commit()}

@@ -47,11 +47,16 @@ from policy.train.replay import SequenceReplay
 
 WALL_KEYS = ("wall_s", "steps_per_s", "updates_per_s", "learner_busy")
 """Figures of the metrics log that depend on the machine's speed, not on the run."""
-RESUMABLE = ("steps", "checkpoint_every", "log_every", "eval_every")
+RESUMABLE = ("steps", "checkpoint_every", "log_every", "eval_every", "snapshots")
 """Config fields a resumed run may change (they do not change what it learns)."""
 WINDOW = 50
 """Recent agent episodes behind the progress bar's return and win rate."""
 UPDATE_STATS = ("loss", "td_loss", "margin_loss", "td_abs", "q_mean", "grad_norm")
+
+
+def snapshot_name(env_steps: int) -> str:
+    """The run-relative name (no suffix) of the agent evaluated at ``env_steps``."""
+    return f"snapshots/step_{env_steps:07d}"
 
 
 def read_run_config(run_dir: Path) -> TrainConfig:
@@ -222,6 +227,8 @@ class Trainer:
         if best:
             loop["best_score"] = score
             self._export("best")
+        if self.cfg.snapshots:
+            self._export(snapshot_name(loop["env_steps"]))
         record = {"kind": "eval", "env_steps": loop["env_steps"], "updates": self.learner.updates,
                   "score": score, "best": best, **agent, **loop["baselines"], "wall_s": round(self._wall(), 2)}
         self._write(record)

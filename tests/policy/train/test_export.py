@@ -90,3 +90,30 @@ def test_ship_writes_the_runs_best_agent_in_half_precision_with_where_it_came_fr
     assert r.returncode == 2 and "agent.pt does not exist" in r.stderr
     r = subprocess.run([exe, "train", "ship", str(run)], capture_output=True, text=True)
     assert r.returncode == 2 and "--as A_wn0" in r.stderr
+
+
+def test_ship_takes_a_snapshot_by_its_env_step_and_names_those_kept(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from policy.train.loop import snapshot_name
+    torch.manual_seed(4)
+    run = tmp_path / "run"
+    for step, seed in ((4000, 0), (8000, 1)):
+        torch.manual_seed(seed)
+        export_agent(run / f"{snapshot_name(step)}.pt", CuriosityNet(network_config("tiny")).eval(),
+                     {"platform": "B", "w_n": 0.0, "env_steps": step})
+    exe = str(Path(sys.executable).parent / "curiosity")
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_x", "--which", "8000",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "step_0008000.pt" in r.stdout
+    card = read_card(tmp_path / "ship" / "agent_B_x.pt")
+    assert card["env_steps"] == 8000 and card["shipped"]["which"] == "8000"
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_x", "--which", "6000",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 2 and "keeps snapshots at env steps 4000, 8000" in r.stderr
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_x", "--which", "newest",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 2 and "a snapshot's env step, got 'newest'" in r.stderr

@@ -97,6 +97,16 @@ def test_resumed_run_continues_bit_exactly(tmp_path):
     assert_same(a_arrays, b_arrays, "replay")
     assert metrics(whole) == metrics(halves)
     assert [r["env_steps"] for r in metrics(whole) if r["kind"] == "eval"] == [300, 400]
+    # every evaluated agent is kept; the dropped validation's snapshot stays, named by its step
+    from policy.agent import load_agent
+    kept = sorted(p.name for p in (whole / "snapshots").glob("*.pt"))
+    assert kept == ["step_0000300.pt", "step_0000400.pt"]
+    assert sorted(p.name for p in (halves / "snapshots").glob("*.pt")) == ["step_0000200.pt", *kept]
+    for name in kept:
+        a, b = load_agent(whole / "snapshots" / name)[0], load_agent(halves / "snapshots" / name)[0]
+        assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values())), name
+    last = load_agent(whole / "agent.pt")[0].state_dict()
+    assert all(torch.equal(x, last[k]) for k, x in load_agent(whole / "snapshots" / kept[-1])[0].state_dict().items())
 
 
 def test_actors_in_a_worker_process_give_the_same_run(tmp_path):
