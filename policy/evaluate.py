@@ -18,7 +18,8 @@ weights); a rerun skips every episode already on disk with the same configuratio
 interrupted evaluation resumes where it stopped. Episodes are independent of each other and of
 the order they run in (Random's generator is seeded with the scene seed), so any number of
 workers gives the same traces. The tables and figures (:mod:`policy.evaluate_report`) are
-computed from the traces at the end.
+computed from the traces at the end. :func:`load_agents` and :func:`run_env_episodes` are the
+parts the flight check (:mod:`hil.flight_check`) plays its environment side with.
 """
 from __future__ import annotations
 
@@ -253,17 +254,103 @@ def _run_ray(tasks: list, jobs: int, address: str, done) -> None:
             ray.shutdown()
 
 
-def run_evaluation(cfg: EvaluateConfig) -> dict:
-    """Run (or resume) the evaluation and write its outputs; the summary (also ``summary.json``)."""
+@dataclass
+class AgentSet:
+    """The agents of an ``agents`` folder and the versions every episode's identity carries."""
+
+    present: dict[str, Path]
+    """Key of :data:`AGENT_FILES` -> file, for the files there."""
+    missing: list[str]
+    """File names of :data:`AGENT_FILES` not there."""
+    warnings: list[str]
+    """Cards that do not match the rows they play (:func:`check_agents`)."""
+    sha256: dict[str, str]
+    """Key -> the file's sha256."""
+    world_version: str
+    trainee_sha256: str
+    """sha256 of the trainee's base weights."""
+
+
+def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> AgentSet:
+    """Find and check the agents of ``agents`` (a damaged file raises, naming it); the warnings, and
+    the missing agents that ``rows`` play, are said on stderr as ``tool``."""
+    from perception.weights import BASE_WEIGHTS
+    from perception.world.version import world_version
+
+    present, missing = find_agents(agents)
+    named = [name for name in missing if any(r.agent_file == name for r in rows)]
+    if named:
+        print(f"{tool}: not shipped in {agents}: {', '.join(named)}; their rows are "
+              "reported as 'not shipped' (train and export them with curiosity train)", file=sys.stderr)
+    warnings = check_agents(present)
+    for w in warnings:
+        print(f"{tool}: warning: {w}", file=sys.stderr)
+    return AgentSet(present, missing, warnings, {key: _sha256(path) for key, path in present.items()},
+                    world_version(), _sha256(BASE_WEIGHTS))
+
+
+@dataclass
+class EpisodeRun:
+    """What :func:`run_env_episodes` did: every trace (row key -> scene seed -> trace) and the counts."""
+
+    traces: dict
+    run: int
+    on_disk: int
+    jobs: int
+    wall_s: float
+
+
+def run_env_episodes(out: Path, rows, seeds: tuple[int, ...], seconds: float, agents: AgentSet,
+                     jobs: int | None = None, ray: str | None = None, progress: bool = True,
+                     desc: str = "evaluation episodes") -> EpisodeRun:
+    """Run (or find on disk under ``out/episodes``) the episodes of ``rows`` on ``seeds``; rows
+    whose agent is not shipped are left out (their trace dict stays empty)."""
     import json
 
     from tqdm import tqdm
 
-    from perception.weights import BASE_WEIGHTS
-    from perception.world import seeds as world_seeds
-    from perception.world.version import world_version
-    from policy.evaluate_report import write_report
     from policy.metrics import Trace
+
+    traces: dict[str, dict[int, Trace]] = {r.key: {} for r in rows}
+    tasks = []
+    for row in rows:
+        if row.agent_file is not None and row.policy not in agents.present:
+            continue
+        for seed in seeds:
+            ident = episode_identity(row, seed, seconds, agents.sha256.get(row.policy), agents.world_version,
+                                     agents.trainee_sha256)
+            saved = read_episode(episode_path(out, row.key, seed))
+            if saved is not None and saved["config"] == ident:
+                traces[row.key][seed] = Trace.from_json(saved["trace"])
+            else:
+                tasks.append((ident, seeds, None if row.agent_file is None else str(agents.present[row.policy])))
+    n_total = len(tasks) + sum(len(v) for v in traces.values())
+    jobs = max(1, min(jobs or os.cpu_count() or 1, max(len(tasks), 1)))
+    bar = tqdm(total=n_total, initial=n_total - len(tasks), desc=desc, unit="episode", disable=not progress)
+
+    def done(ident: dict, trace_json: dict) -> None:
+        atomic_write(episode_path(out, ident["row"], ident["scene_seed"]),
+                     json.dumps({"config": ident, "trace": trace_json}).encode())
+        traces[ident["row"]][ident["scene_seed"]] = Trace.from_json(trace_json)
+        bar.update(1)
+
+    t0 = time.monotonic()
+    try:
+        if tasks and ray is not None:
+            _run_ray(tasks, jobs, ray, done)
+        elif tasks:
+            _run_pool(tasks, jobs, done)
+    finally:
+        bar.close()
+    return EpisodeRun(traces, len(tasks), n_total - len(tasks), jobs, time.monotonic() - t0)
+
+
+def run_evaluation(cfg: EvaluateConfig) -> dict:
+    """Run (or resume) the evaluation and write its outputs; the summary (also ``summary.json``)."""
+    import json
+
+    from perception.world import seeds as world_seeds
+    from policy.evaluate_report import write_report
     from policy.train.loop import json_safe
 
     if not 1 <= cfg.scenes <= len(world_seeds.EVAL_SEEDS):
@@ -272,61 +359,21 @@ def run_evaluation(cfg: EvaluateConfig) -> dict:
         raise ValueError(f"seconds must be positive, got {cfg.seconds}")
     rows = ROWS if cfg.rows is None else tuple(ROW_BY_KEY[k] for k in cfg.rows)
     seeds = tuple(int(s) for s in world_seeds.EVAL_SEEDS[:cfg.scenes])
-    present, missing = find_agents(cfg.agents)
-    if missing:
-        print(f"curiosity evaluate: not shipped in {cfg.agents}: {', '.join(missing)}; their rows are "
-              "reported as 'not shipped' (train and export them with curiosity train)", file=sys.stderr)
-    warnings = check_agents(present)
-    for w in warnings:
-        print(f"curiosity evaluate: warning: {w}", file=sys.stderr)
-    shas = {key: _sha256(path) for key, path in present.items()}
-    world, trainee = world_version(), _sha256(BASE_WEIGHTS)
-
-    traces: dict[str, dict[int, Trace]] = {r.key: {} for r in rows}
-    tasks = []
-    for row in rows:
-        if row.agent_file is not None and row.policy not in present:
-            continue
-        for seed in seeds:
-            ident = episode_identity(row, seed, cfg.seconds, shas.get(row.policy), world, trainee)
-            path = episode_path(cfg.out, row.key, seed)
-            saved = _read_episode(path)
-            if saved is not None and saved["config"] == ident:
-                traces[row.key][seed] = Trace.from_json(saved["trace"])
-            else:
-                tasks.append((ident, seeds, None if row.agent_file is None else str(present[row.policy])))
-    n_total = len(tasks) + sum(len(v) for v in traces.values())
-    jobs = max(1, min(cfg.jobs or os.cpu_count() or 1, max(len(tasks), 1)))
-    bar = tqdm(total=n_total, initial=n_total - len(tasks), desc="evaluation episodes", unit="episode",
-               disable=not cfg.progress)
-
-    def done(ident: dict, trace_json: dict) -> None:
-        atomic_write(episode_path(cfg.out, ident["row"], ident["scene_seed"]),
-                     json.dumps({"config": ident, "trace": trace_json}).encode())
-        traces[ident["row"]][ident["scene_seed"]] = Trace.from_json(trace_json)
-        bar.update(1)
-
-    t0 = time.monotonic()
-    try:
-        if tasks and cfg.ray is not None:
-            _run_ray(tasks, jobs, cfg.ray, done)
-        elif tasks:
-            _run_pool(tasks, jobs, done)
-    finally:
-        bar.close()
-    wall_s = time.monotonic() - t0
-    ordered = {k: [v[s] for s in seeds if s in v] for k, v in traces.items()}
-    summary = write_report(cfg.out, rows, ordered, cfg.seconds, missing=missing, n_boot=cfg.bootstrap)
-    summary.update({"scenes": len(seeds), "seconds": cfg.seconds, "episodes_run": len(tasks),
-                    "episodes_on_disk": n_total - len(tasks), "wall_s": round(wall_s, 1),
-                    "jobs": jobs, "ray": cfg.ray, "missing_agents": missing, "warnings": warnings,
-                    "world_version": world, "agents": {AGENT_FILES[k]: v for k, v in shas.items()}})
+    agents = load_agents(cfg.agents, rows=rows)
+    done = run_env_episodes(cfg.out, rows, seeds, cfg.seconds, agents, cfg.jobs, cfg.ray, cfg.progress)
+    ordered = {k: [v[s] for s in seeds if s in v] for k, v in done.traces.items()}
+    summary = write_report(cfg.out, rows, ordered, cfg.seconds, missing=agents.missing, n_boot=cfg.bootstrap)
+    summary.update({"scenes": len(seeds), "seconds": cfg.seconds, "episodes_run": done.run,
+                    "episodes_on_disk": done.on_disk, "wall_s": round(done.wall_s, 1),
+                    "jobs": done.jobs, "ray": cfg.ray, "missing_agents": agents.missing, "warnings": agents.warnings,
+                    "world_version": agents.world_version,
+                    "agents": {AGENT_FILES[k]: v for k, v in agents.sha256.items()}})
     summary = json_safe(summary)
     atomic_write(Path(cfg.out) / "summary.json", (json.dumps(summary, indent=1) + "\n").encode())
     return summary
 
 
-def _read_episode(path: Path) -> dict | None:
+def read_episode(path: Path) -> dict | None:
     import json
     try:
         got = json.loads(path.read_text())

@@ -1,4 +1,5 @@
-"""``curiosity evaluate``: the paper's experiments (Tables 1–2 and the figures), see policy.evaluate."""
+"""``curiosity evaluate``: the paper's experiments (Tables 1–2 and the figures), see policy.evaluate;
+``curiosity evaluate --flight``: the flight check, see hil.flight_check."""
 from __future__ import annotations
 
 import argparse
@@ -23,14 +24,28 @@ def add_parser(sub) -> None:
         "outputs under --out: table1.md, table2.md, traces.csv, p_telapsed.csv, p_telapsed_A.png, "
         "p_telapsed_B.png,\n  p_telapsed_wn.png, actions.png, itb_tradeoff.png, summary.json, "
         "episodes/ROW/scene_SEED.json (one per episode)\n\n"
+        "the flight check (--flight): the rows' policies (default Agent A on A, Agent B on B and the heuristic "
+        "on both,\n  a control) fly the first --scenes evaluation scenes (default 5) as whole SITL missions of "
+        "--seconds vehicle\n  seconds (curiosity sitl + curiosity operator --auto + curiosity fly, the whole "
+        "time flown) at --speed\n  (default 3), and play the same scenes in the environment; the page compares "
+        "ITB_t, P_telapsed and the\n  step times per action kind (Motion, Don't Move, Request), flight against "
+        "environment, per platform.\n  About 2.5 min of wall time per 300-s mission at speed 3; resumable per "
+        "mission (a failed one is flown\n  again). Outputs under --out (default docs/results/flight): flight.md, "
+        "flight.json, flight_p_telapsed.png,\n  flights/ROW/scene_SEED.json (a record per mission), "
+        "env/episodes/..., and missions/ROW/scene_SEED/\n  (each mission's MCAP log and process logs: large; "
+        "commit without them: git add DIR ':!DIR/missions')\n\n"
         "examples:\n  curiosity evaluate --scenes 5 --out out/eval5          # a quick look\n"
         "  curiosity evaluate                                       # the paper's 50 scenes into docs/results\n"
         "  curiosity evaluate --ray                                 # as tasks of a local Ray instance\n"
-        "  curiosity evaluate --ray HOST:6379                       # on a Ray cluster (curiosity installed on every node)")
-    p.add_argument("--scenes", type=int, default=50, help="the first N evaluation seeds (default 50, the paper's)")
+        "  curiosity evaluate --ray HOST:6379                       # on a Ray cluster (curiosity installed on every node)\n"
+        "  curiosity evaluate --flight --scenes 1 --out out/flight1 # the flight check on one scene (about 8 min)\n"
+        "  curiosity evaluate --flight --rows heuristic_A --seconds 30 --speed 6   # a smoke run of the machinery")
+    p.add_argument("--scenes", type=int, default=None,
+                   help="the first N evaluation seeds (default 50, the paper's; 5 with --flight)")
     p.add_argument("--seconds", type=float, default=300.0,
                    help="elapsed time per episode (default 300, the paper's 5 minutes; shorter for a smoke run)")
-    p.add_argument("--out", type=Path, default=Path("docs/results"), help="output folder (default docs/results)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default docs/results; docs/results/flight with --flight)")
     p.add_argument("--agents", type=Path, default=Path("policy/checkpoints"),
                    help="folder of the agent files (default policy/checkpoints)")
     p.add_argument("--jobs", type=int, default=None,
@@ -40,30 +55,71 @@ def add_parser(sub) -> None:
                    help="run episodes as Ray tasks: alone, on a local Ray instance; with an address "
                         "(HOST:PORT or ray://...), on that cluster")
     p.add_argument("--rows", default=None,
-                   help="comma-separated row keys to run (default all; see policy.evaluate.ROWS)")
+                   help="comma-separated row keys to run (default all; see policy.evaluate.ROWS; with --flight "
+                        "agent_A_on_A,agent_B_on_B,heuristic_A,heuristic_B)")
+    p.add_argument("--flight", action="store_true",
+                   help="the flight check: fly the rows as SITL missions and compare them with the environment")
+    p.add_argument("--speed", type=float, default=None,
+                   help="with --flight: the SITL speed factor, vehicle seconds per wall second (default 3; "
+                        "a faster one inflates the flight's step times on a loaded machine)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.set_defaults(func=run)
+
+
+def _rows(text: str | None, known) -> tuple[str, ...] | None:
+    from hil.cli import UsageError
+    if not text:
+        return None
+    rows = tuple(k.strip() for k in text.split(",") if k.strip())
+    bad = [k for k in rows if k not in known]
+    if bad:
+        raise UsageError(f"unknown row {bad[0]!r}: use some of {', '.join(known)}")
+    return rows
 
 
 def run(args) -> int:
     from hil.cli import UsageError
     from policy.evaluate import ROW_BY_KEY, EvaluateConfig, run_evaluation
 
+    if args.flight:
+        return run_flight(args)
+    if args.speed is not None:
+        raise UsageError("--speed is the flight check's: use it with --flight")
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
-    rows = None
-    if args.rows:
-        rows = tuple(k.strip() for k in args.rows.split(",") if k.strip())
-        bad = [k for k in rows if k not in ROW_BY_KEY]
-        if bad:
-            raise UsageError(f"unknown row {bad[0]!r}: use some of {', '.join(ROW_BY_KEY)}")
-    summary = run_evaluation(EvaluateConfig(scenes=args.scenes, seconds=args.seconds, out=args.out,
-                                            agents=args.agents, jobs=args.jobs, ray=args.ray, rows=rows))
+    rows = _rows(args.rows, ROW_BY_KEY)
+    out = args.out or Path("docs/results")
+    summary = run_evaluation(EvaluateConfig(scenes=50 if args.scenes is None else args.scenes, seconds=args.seconds,
+                                            out=out, agents=args.agents, jobs=args.jobs, ray=args.ray, rows=rows))
     for name in ("table1.md", "table2.md"):
-        print((args.out / name).read_text())
+        print((out / name).read_text())
     print(f"{summary['episodes_run']} episodes run, {summary['episodes_on_disk']} already on disk, "
           f"{summary['wall_s']:.0f} s wall time with {summary['jobs']} "
-          f"{'Ray tasks' if args.ray else 'processes'}; outputs in {args.out}")
+          f"{'Ray tasks' if args.ray else 'processes'}; outputs in {out}")
     if args.json:
         print(json.dumps(summary))
     return 0
+
+
+def run_flight(args) -> int:
+    from hil.cli import UsageError
+    from hil.flight_check import DEFAULT_ROWS, DEFAULT_SPEED, FlightCheckConfig, run_flight_check
+    from policy.evaluate import ROW_BY_KEY
+
+    if args.jobs is not None or args.ray is not None:
+        raise UsageError("--flight flies one mission at a time (their timing is what it measures): "
+                         "--jobs and --ray are not for it")
+    out = args.out or Path("docs/results/flight")
+    summary = run_flight_check(FlightCheckConfig(
+        scenes=5 if args.scenes is None else args.scenes, seconds=args.seconds,
+        speed=DEFAULT_SPEED if args.speed is None else args.speed, out=out, agents=args.agents,
+        rows=_rows(args.rows, ROW_BY_KEY) or DEFAULT_ROWS))
+    print((out / "flight.md").read_text())
+    failed = [m for m in summary["missions"] if m["status"] != "flown"]
+    print(f"{summary['missions_flown_now']} missions flown now ({len(failed)} failed), "
+          f"{summary['missions_on_disk']} already on disk, {summary['flight_wall_s']:.0f} s wall time in flight, "
+          f"{summary['env_episodes_run']} environment episodes run; outputs in {out} (mission logs in "
+          f"{out / 'missions'})")
+    if args.json:
+        print(json.dumps(summary))
+    return 1 if failed else 0
