@@ -120,6 +120,15 @@ def as_id(value: Any, field: str) -> str:
     return value
 
 
+def as_name(value: Any, field: str) -> str:
+    """A key-safe name (a vehicle or operator id: ``hil.link.keys.check_name``), else PayloadError."""
+    from hil.link.keys import KeyNameError, check_name
+    try:
+        return check_name(value, field)
+    except KeyNameError as exc:
+        raise PayloadError(field, str(exc)) from None
+
+
 def as_box(value: Any, field: str, width_px: int | None = None, height_px: int | None = None) -> Box:
     """Four finite numbers x1, y1, x2, y2 with positive area, inside the image when its size is given."""
     if not isinstance(value, (list, tuple)) or len(value) != 4:

@@ -51,11 +51,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from hil.link.fields import (
-    MAX_DIM_PX, MAX_JPEG_BYTES, VERSION, Box, PayloadError, as_box, as_float, as_id, as_int,
+    MAX_DIM_PX, MAX_JPEG_BYTES, VERSION, Box, PayloadError, as_box, as_float, as_id, as_int, as_name,
     check_box_inside, check_fields, check_jpeg, check_version, load_json,
 )
 from hil.link.frame import CameraFrame, decode_frame, encode_frame
-from hil.link.keys import KeyNameError, check_name
 
 __all__ = [
     "VERSION", "Box", "PayloadError", "Detection", "AnnotationRequest", "AnnotationReply", "SimTruth",
@@ -108,13 +107,6 @@ class SimTruth:
     box: Box | None  # None: the subject is not visible
 
 
-def _name(value: Any, field: str) -> str:
-    try:
-        return check_name(value, field)
-    except KeyNameError as exc:
-        raise PayloadError(field, str(exc)) from None
-
-
 def _size(obj: dict[str, Any]) -> tuple[int, int]:
     return as_int(obj["width_px"], "width_px", 1, MAX_DIM_PX), as_int(obj["height_px"], "height_px", 1, MAX_DIM_PX)
 
@@ -146,7 +138,7 @@ def _request_from(obj: dict[str, Any], jpeg: Any) -> AnnotationRequest:
                                     as_float(det["confidence"], f"{field}.confidence", 0.0, 1.0)))
     return AnnotationRequest(
         request_id=as_id(obj["request_id"], "request_id"),
-        vehicle=_name(obj["vehicle"], "vehicle"),
+        vehicle=as_name(obj["vehicle"], "vehicle"),
         frame_stamp_s=stamp_s,
         deadline_vehicle_s=as_float(obj["deadline_vehicle_s"], "deadline_vehicle_s", stamp_s),
         budget_s=_budget(obj["budget_s"]),
@@ -197,7 +189,7 @@ def _reply_from(obj: dict[str, Any]) -> AnnotationReply:
     check_fields(obj, {"version", "request_id", "operator", "box"})
     check_version(obj["version"], VERSION)
     box = None if obj["box"] is None else as_box(obj["box"], "box")
-    return AnnotationReply(as_id(obj["request_id"], "request_id"), _name(obj["operator"], "operator"), box)
+    return AnnotationReply(as_id(obj["request_id"], "request_id"), as_name(obj["operator"], "operator"), box)
 
 
 def encode_reply(reply: AnnotationReply) -> bytes:

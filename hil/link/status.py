@@ -28,8 +28,9 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from flight.timing import ACTION_NAMES as ACTIONS
-from hil.link.fields import VERSION, PayloadError, as_float, as_int, check_fields, check_version, load_json
-from hil.link.keys import KeyNameError, check_name
+from hil.link.fields import (
+    VERSION, PayloadError, as_float, as_int, as_name, check_fields, check_version, load_json,
+)
 
 PHASES = ("starting", "connecting", "waiting", "taking_off", "flying", "holding", "returning", "landing",
           "landed")
@@ -75,13 +76,6 @@ def _or_none(value: Any, convert, *args):
     return None if value is None else convert(value, *args)
 
 
-def _name(value: Any, field: str) -> str:
-    try:
-        return check_name(value, field)
-    except KeyNameError as exc:
-        raise PayloadError(field, str(exc)) from None
-
-
 def _status_from(obj: dict[str, Any]) -> VehicleStatus:
     check_fields(obj, _FIELDS)
     check_version(obj["version"], VERSION)
@@ -95,7 +89,7 @@ def _status_from(obj: dict[str, Any]) -> VehicleStatus:
     if (obj["orbit"] is None) != (obj["angle"] is None):
         raise PayloadError("orbit", "orbit and angle must both be set or both be null")
     return VehicleStatus(
-        vehicle=_name(obj["vehicle"], "vehicle"),
+        vehicle=as_name(obj["vehicle"], "vehicle"),
         phase=_str(obj["phase"], "phase", 16, PHASES),
         text=_str(obj["text"], "text", MAX_TEXT),
         flight_mode=_or_none(obj["flight_mode"], _str, "flight_mode", 32),
@@ -110,7 +104,7 @@ def _status_from(obj: dict[str, Any]) -> VehicleStatus:
         clicks=as_int(obj["clicks"], "clicks", 0, 10**9),
         t_elapsed_s=as_float(obj["t_elapsed_s"], "t_elapsed_s", 0.0),
         mission_s=_positive(obj["mission_s"]),
-        operators=tuple(_name(name, f"operators[{i}]") for i, name in enumerate(ops)))
+        operators=tuple(as_name(name, f"operators[{i}]") for i, name in enumerate(ops)))
 
 
 def _positive(value: Any) -> float:
