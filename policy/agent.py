@@ -258,28 +258,34 @@ def read_card(path: str | Path) -> dict:
 
 class AgentPolicy:
     """Greedy action from a :class:`CuriosityNet`, the LSTM state carried between calls; a
-    w_n-conditioned network is run at ``w_n``."""
+    w_n-conditioned network is run at ``w_n``. With ``epsilon`` > 0, ε-greedy: a uniform action
+    with probability ε (the recurrent state still sees every step)."""
 
-    def __init__(self, net: CuriosityNet, w_n: float = 0.0):
+    def __init__(self, net: CuriosityNet, w_n: float = 0.0, epsilon: float = 0.0, seed: int = 0):
         self.net = net.eval()
         if not 0.0 <= float(w_n) <= 1.0:
             raise ValueError(f"AgentPolicy: w_n must lie in [0, 1], got {w_n}")
-        self.w_n = float(w_n)
+        if not 0.0 <= float(epsilon) <= 1.0:
+            raise ValueError(f"AgentPolicy: epsilon must lie in [0, 1], got {epsilon}")
+        self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 
     @staticmethod
-    def from_checkpoint(path: str | Path, w_n: float | None = None) -> "AgentPolicy":
+    def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float = 0.0,
+                        seed: int = 0) -> "AgentPolicy":
         """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network."""
         net, _ = load_agent(path)
         if w_n is None:
             w_n = float(read_card(path).get("w_n", 0.0) or 0.0)
-        return AgentPolicy(net, w_n)
+        return AgentPolicy(net, w_n, epsilon, seed)
 
     def reset(self) -> None:
-        """A new episode: forget the recurrent state."""
+        """A new episode: forget the recurrent state; the ε draws start again from ``seed``, so an
+        episode's actions do not depend on the episodes played before it."""
         self.state = None
         self.q_values: np.ndarray | None = None
+        self.rng = np.random.default_rng(self.seed)
 
     def __call__(self, obs: dict) -> int:
         with torch.inference_mode():
@@ -287,4 +293,6 @@ class AgentPolicy:
             position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
             q, self.state = self.net(view, position, self.state, wn=self._wn)
         self.q_values = q[0, 0].numpy().copy()
+        if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
+            return int(self.rng.integers(len(self.q_values)))
         return int(np.argmax(self.q_values))

@@ -101,6 +101,25 @@ def test_agent_policy_is_greedy_and_reset_clears_the_state(tmp_path):
         make_policy(str(tmp_path / "missing.pt"))
 
 
+def test_epsilon_greedy_takes_a_uniform_action_at_rate_epsilon_and_repeats_per_episode():
+    net = _net(3)
+    view, position = _inputs(1, 1, seed=5)
+    obs = {"view": view[0, 0].numpy(), "position": position[0, 0].numpy()}
+    greedy = AgentPolicy(net)
+    best = greedy(obs)
+    policy = AgentPolicy(net, epsilon=0.2, seed=7)
+    first = [policy(obs) for _ in range(400)]
+    share = np.mean([a != best for a in first])
+    assert 0.2 * 5 / 6 - 0.06 < share < 0.2 * 5 / 6 + 0.06        # a uniform draw is the greedy one 1 in 6
+    assert set(first) - {best}                                       # and others do come
+    policy.reset()
+    assert [policy(obs) for _ in range(400)] == first                # an episode's draws start again at reset
+    assert [AgentPolicy(net, epsilon=0.0)(obs) for _ in range(3)] == [best] * 3
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="epsilon must lie in"):
+            AgentPolicy(net, epsilon=bad)
+
+
 def test_rollout_cli_runs_an_agent_checkpoint(tmp_path, capsys):
     from hil.cli import main
     path = save_agent(tmp_path / "agent.pt", _net(3))
