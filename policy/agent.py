@@ -256,6 +256,16 @@ def read_card(path: str | Path) -> dict:
     return got
 
 
+def act_epsilon(path: str | Path) -> float:
+    """The ε the agent in ``path`` acts with: its card's ``act_epsilon`` (``curiosity train ship
+    --epsilon``, chosen on validation scenes), 0 (greedy) when the card has none. A bad value raises
+    naming the card."""
+    value = read_card(path).get("act_epsilon", 0.0)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{card_path(path)}: act_epsilon must be a number in [0, 1], got {value!r}")
+    return float(value)
+
+
 class AgentPolicy:
     """Greedy action from a :class:`CuriosityNet`, the LSTM state carried between calls; a
     w_n-conditioned network is run at ``w_n``. With ``epsilon`` > 0, ε-greedy: a uniform action
@@ -272,12 +282,15 @@ class AgentPolicy:
         self.reset()
 
     @staticmethod
-    def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float = 0.0,
+    def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float | None = None,
                         seed: int = 0) -> "AgentPolicy":
-        """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network."""
+        """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network,
+        ``epsilon`` None the card's ``act_epsilon`` (:func:`act_epsilon`)."""
         net, _ = load_agent(path)
         if w_n is None:
             w_n = float(read_card(path).get("w_n", 0.0) or 0.0)
+        if epsilon is None:
+            epsilon = act_epsilon(path)
         return AgentPolicy(net, w_n, epsilon, seed)
 
     def reset(self) -> None:

@@ -116,10 +116,11 @@ class HeuristicPolicy:
         return action
 
 
-def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None = None, **heuristic):
+def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None = None,
+                epsilon: float | None = None, **heuristic):
     """``random``, ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``), or the
-    path of an agent checkpoint (:mod:`policy.agent`: greedy, LSTM state carried; a
-    w_n-conditioned agent runs at ``w_n``, None = its card's)."""
+    path of an agent checkpoint (:mod:`policy.agent`: LSTM state carried; a w_n-conditioned agent
+    runs at ``w_n``, None = its card's; ε-greedy at ``epsilon``, None = its card's ``act_epsilon``)."""
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "heuristic":
@@ -129,4 +130,4 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
     from policy.agent import AgentPolicy
     if not Path(spec).exists():
         raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic' or the path of an agent checkpoint")
-    return AgentPolicy.from_checkpoint(spec, w_n)
+    return AgentPolicy.from_checkpoint(spec, w_n, epsilon)

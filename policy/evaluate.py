@@ -141,9 +141,10 @@ def check_agents(present: dict[str, Path]) -> list[str]:
 
 
 def episode_identity(row: Row, scene_seed: int, seconds: float, agent_sha256: str | None,
-                     world_version: str, trainee_sha256: str) -> dict:
+                     world_version: str, trainee_sha256: str, agent_epsilon: float | None = None) -> dict:
     """Everything an episode's trace depends on: an episode on disk with the same identity is not run again."""
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
+            "agent_epsilon": agent_epsilon,
             "platform": row.platform, "w_n": row.w_n, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "policy_seed": int(scene_seed), "world_version": world_version, "trainee_sha256": trainee_sha256}
 
@@ -168,13 +169,14 @@ def _policy(ident: dict, agent_path: str | None, agent_blob: bytes | None):
     from policy.baselines import make_policy
     if ident["agent_sha256"] is None:
         return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"])
-    key = (ident["agent_sha256"], ident["w_n"])
+    epsilon = ident.get("agent_epsilon") or 0.0     # explicit: a Ray task carries the file, not its card
+    key = (ident["agent_sha256"], ident["w_n"], epsilon)
     if key not in _AGENTS:
         if agent_blob is not None:          # a Ray worker, perhaps on another machine: the file came with the task
             agent_path = os.path.join(tempfile.gettempdir(), f"curiosity-agent-{ident['agent_sha256']}.pt")
             if not os.path.exists(agent_path):
                 atomic_write(agent_path, agent_blob)
-        _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"])
+        _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"], epsilon=epsilon)
     return _AGENTS[key]
 
 
@@ -266,6 +268,8 @@ class AgentSet:
     """Cards that do not match the rows they play (:func:`check_agents`)."""
     sha256: dict[str, str]
     """Key -> the file's sha256."""
+    epsilon: dict[str, float]
+    """Key -> the ε the agent acts with (its card's ``act_epsilon``, policy.agent.act_epsilon)."""
     world_version: str
     trainee_sha256: str
     """sha256 of the trainee's base weights."""
@@ -285,8 +289,9 @@ def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> Ag
     warnings = check_agents(present)
     for w in warnings:
         print(f"{tool}: warning: {w}", file=sys.stderr)
+    from policy.agent import act_epsilon
     return AgentSet(present, missing, warnings, {key: _sha256(path) for key, path in present.items()},
-                    world_version(), _sha256(BASE_WEIGHTS))
+                    {key: act_epsilon(path) for key, path in present.items()}, world_version(), _sha256(BASE_WEIGHTS))
 
 
 @dataclass
@@ -318,7 +323,7 @@ def run_env_episodes(out: Path, rows, seeds: tuple[int, ...], seconds: float, ag
             continue
         for seed in seeds:
             ident = episode_identity(row, seed, seconds, agents.sha256.get(row.policy), agents.world_version,
-                                     agents.trainee_sha256)
+                                     agents.trainee_sha256, agents.epsilon.get(row.policy))
             saved = read_episode(episode_path(out, row.key, seed))
             if saved is not None and saved["config"] == ident:
                 traces[row.key][seed] = Trace.from_json(saved["trace"])

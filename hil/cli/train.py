@@ -46,6 +46,10 @@ def add_parser(sub) -> None:
     p.add_argument("--which", default="best", metavar="best|agent|STEP",
                    help="with ship: best.pt (the best of the run's own validation checks, the default), agent.pt "
                    "(the last) or the snapshot at env step STEP (DIR/snapshots/step_STEP.pt)")
+    p.add_argument("--epsilon", type=float, default=0.0, metavar="E",
+                   help="with ship: the agent acts ε-greedily with this ε wherever it runs (its card's "
+                   "act_epsilon; default 0, greedy). Choose it on validation scenes "
+                   "(scripts/validate_agents.py --epsilon)")
     p.add_argument("--ship-dir", type=Path, default=None, help="with ship: where to write (default policy/checkpoints)")
     p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
                    "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
@@ -85,7 +89,8 @@ def run(args) -> int:
         if args.dir is None or not args.ship_as or not re.fullmatch(r"[A-Za-z0-9_.-]{1,40}", args.ship_as):
             raise UsageError("train ship needs the run directory and a name: curiosity train ship DIR --as A_wn0")
         try:
-            dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which)
+            dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which,
+                              args.epsilon)
         except (FileNotFoundError, ValueError) as exc:
             raise UsageError(str(exc)) from None
         print(f"shipped {agent_file(args.dir, args.which)} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "

@@ -68,14 +68,18 @@ def agent_file(run_dir: str | Path, which: str) -> Path:
     return src
 
 
-def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best") -> Path:
+def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsilon: float = 0.0) -> Path:
     """Write run ``run_dir``'s ``which`` agent (:func:`agent_file`) to ``dest`` in half precision,
-    its card beside it with where it came from; the path written."""
+    its card beside it with where it came from and the ε it acts with (``act_epsilon``, read by
+    policy.agent.act_epsilon wherever the agent runs); the path written."""
+    if not (isinstance(epsilon, (int, float)) and 0.0 <= epsilon <= 1.0):
+        raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
     run_dir, dest = Path(run_dir), Path(dest)
     src = agent_file(run_dir, which)
     net, _ = load_agent(src)
     card = json.loads(card_path(src).read_text())
     card["shipped"] = {"from": str(run_dir), "which": which, "half": True, "commit": commit()}
+    card["act_epsilon"] = float(epsilon)
     dest.parent.mkdir(parents=True, exist_ok=True)
     export_agent(dest, net, card, half=True)
     size = dest.stat().st_size

@@ -70,7 +70,7 @@ def test_a_mission_counts_only_when_flown_to_its_end():
 
 def test_the_plan_skips_only_missions_flown_with_the_same_configuration(tmp_path):
     cfg = FlightCheckConfig(out=tmp_path, scenes=2, seconds=30.0, speed=3.0)
-    agents = AgentSet({}, [], [], {}, "w1", "t1")
+    agents = AgentSet({}, [], [], {}, {}, "w1", "t1")
     rows = (ROW_BY_KEY["heuristic_A"], ROW_BY_KEY["heuristic_B"])
 
     def saved(row, seed, status="flown", **change):

@@ -178,3 +178,20 @@ def test_ray_tasks_give_the_process_pools_traces(tmp_path, capsys):
         by_ray = json.loads((tmp_path / "ray" / "episodes" / row / "scene_0.json").read_text())
         assert by_ray == pool and len(pool["trace"]["ap"]) >= 2
     assert (tmp_path / "ray" / "traces.csv").read_text() == (tmp_path / "pool" / "traces.csv").read_text()
+
+
+def test_an_agent_acts_with_its_cards_epsilon_and_the_epsilon_is_part_of_each_episodes_identity(tmp_path):
+    from policy.agent import AgentPolicy
+    from policy.evaluate import ROW_BY_KEY, _policy, episode_identity, load_agents
+    folder = _agents(tmp_path / "agents")
+    card = folder / "agent_B_wn0.json"
+    card.write_text(card.read_text().replace('"network"', '"act_epsilon": 0.05, "network"'))
+    agents = load_agents(folder)
+    assert agents.epsilon["B"] == 0.05 and agents.epsilon["A"] == 0.0
+    row = ROW_BY_KEY["agent_B_on_B"]
+    ident = episode_identity(row, 3, 6.0, agents.sha256["B"], agents.world_version, agents.trainee_sha256,
+                             agents.epsilon["B"])
+    assert ident["agent_epsilon"] == 0.05
+    assert ident != episode_identity(row, 3, 6.0, agents.sha256["B"], agents.world_version, agents.trainee_sha256, 0.0)
+    policy = _policy(ident, str(agents.present["B"]), None)
+    assert isinstance(policy, AgentPolicy) and policy.epsilon == 0.05

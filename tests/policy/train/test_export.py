@@ -111,6 +111,21 @@ def test_ship_takes_a_snapshot_by_its_env_step_and_names_those_kept(tmp_path):
     assert "step_0008000.pt" in r.stdout
     card = read_card(tmp_path / "ship" / "agent_B_x.pt")
     assert card["env_steps"] == 8000 and card["shipped"]["which"] == "8000"
+    from policy.agent import act_epsilon
+    assert act_epsilon(tmp_path / "ship" / "agent_B_x.pt") == 0.0 and card["act_epsilon"] == 0.0
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_e", "--which", "4000", "--epsilon", "0.05",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    shipped = tmp_path / "ship" / "agent_B_e.pt"
+    assert act_epsilon(shipped) == 0.05 and AgentPolicy.from_checkpoint(shipped).epsilon == 0.05
+    assert AgentPolicy.from_checkpoint(shipped, epsilon=0.0).epsilon == 0.0
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_e", "--which", "4000", "--epsilon", "2",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 2 and "epsilon must lie in [0, 1], got 2.0" in r.stderr
+    card_file = shipped.with_suffix(".json")
+    card_file.write_text(card_file.read_text().replace('"act_epsilon": 0.05', '"act_epsilon": "lots"'))
+    with pytest.raises(ValueError, match=r"agent_B_e\.json: act_epsilon must be a number in \[0, 1\], got 'lots'"):
+        AgentPolicy.from_checkpoint(shipped)
     r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_x", "--which", "6000",
                         "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
     assert r.returncode == 2 and "keeps snapshots at env steps 4000, 8000" in r.stderr
