@@ -24,6 +24,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -164,8 +165,24 @@ def start_daemon(out: Path, fly_args: list[str], echo: bool = False) -> ManagedP
     return ManagedProcess("daemon", ["fly", *fly_args], out, stderr_to_terminal=echo)
 
 
+def _on_sigterm(signum, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def run_demo(cfg: DemoConfig, echo: bool = True, stats_path: Path | None = None) -> DemoResult:
-    """Start the three processes, fly one mission, stop everything (module docstring)."""
+    """Start the three processes, fly one mission, stop everything (module docstring). A SIGTERM
+    (systemd, a CI timeout, ``kill``) stops the three as Ctrl-C does, then exits 143: they run in
+    their own sessions, so nothing else would stop them."""
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
+    try:
+        return _run_demo(cfg, echo, stats_path)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run_demo(cfg: DemoConfig, echo: bool, stats_path: Path | None) -> DemoResult:
     from hil.link.session import free_endpoint
 
     out = Path(cfg.out_dir)

@@ -42,3 +42,49 @@ def test_the_demo_flies_a_mission_and_cleans_up(tmp_path):
     assert steps[-1]["ap"] > steps[0]["p0"], "AP did not rise"
     leftover = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
     assert leftover == [], f"processes still running: {leftover}"
+
+
+def test_a_sigterm_mid_mission_stops_all_three_processes(tmp_path):
+    """systemd or a CI timeout sends SIGTERM to the demo (or to ``evaluate --flight``) alone: its three
+    processes run in their own sessions, so the demo itself must stop them."""
+    import signal
+    import time
+    exe = str(Path(sys.executable).parent / "curiosity")
+    out = tmp_path / "demo"
+    proc = subprocess.Popen([exe, "demo", "--seconds", "300", "--speed", "2", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MUJOCO_GL": "egl"})
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not any(out.glob("mission-*.mcap")):   # the daemon is up
+            time.sleep(0.5)
+        children = _descendants(proc.pid)
+        assert len(subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()) == 3
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == 143, err[-2000:]
+        leftover = [pid for pid in children if _alive(pid)]
+        assert leftover == [], f"processes still running: {leftover}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        subprocess.run(["pkill", "-KILL", "-f", str(out)])
+
+
+
+def _descendants(pid: int) -> list[int]:
+    found, todo = [], [pid]
+    while todo:
+        kids = subprocess.run(["pgrep", "-P", str(todo.pop())], capture_output=True, text=True).stdout.split()
+        found += [int(k) for k in kids]
+        todo += kids
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0] != "Z"    # not a zombie
