@@ -51,9 +51,10 @@ def test_a_sigterm_mid_mission_stops_all_three_processes(tmp_path):
     import time
     exe = str(Path(sys.executable).parent / "curiosity")
     out = tmp_path / "demo"
+    err_path = tmp_path / "demo.err"            # a file, not a pipe: the progress bar must never block it
     proc = subprocess.Popen([exe, "demo", "--seconds", "300", "--speed", "2", "--out", str(out)],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "MUJOCO_GL": "egl"})
+                            stdout=subprocess.DEVNULL, stderr=err_path.open("w"), env={**os.environ, "MUJOCO_GL": "egl"})
+    children: list[int] = []
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not any(out.glob("mission-*.mcap")):   # the daemon is up
@@ -61,16 +62,17 @@ def test_a_sigterm_mid_mission_stops_all_three_processes(tmp_path):
         children = _descendants(proc.pid)
         assert len(subprocess.run(["pgrep", "-P", str(proc.pid)], capture_output=True, text=True).stdout.split()) == 3
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
-        assert proc.returncode == 143, err[-2000:]
+        proc.wait(timeout=60)
+        assert proc.returncode == 143, err_path.read_text()[-2000:]
         leftover = [pid for pid in children if _alive(pid)]
         assert leftover == [], f"processes still running: {leftover}"
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.communicate()
-        subprocess.run(["pkill", "-KILL", "-f", str(out)])
-
+            proc.wait()
+        for pid in children or []:            # a failed run must not leave a mission flying
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
 
 
 def _descendants(pid: int) -> list[int]:
