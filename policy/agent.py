@@ -15,6 +15,12 @@ comes out so that an episode can be stepped one action at a time or replayed as 
 annoyance weight w_n joins the position vector (the position branch takes 3 numbers), so one
 network can be run at any w_n; ``forward(..., wn=...)`` then needs it, ``[B, T]``.
 
+**The previous action as an input** (R2D2, Kapturowski et al. 2019, feeds the LSTM the previous
+action and reward): with ``AgentConfig.prev_action_input`` the action taken at the step before,
+one-hot (all zeros at an episode's first step, where there is none), joins the fused features that
+enter the LSTM; ``forward(..., prev_action=...)`` then needs it, ``[B, T]`` int64 with −1 for
+"none". The reward is left out: in flight there is no ground truth to compute it from.
+
 **Checkpoint** (:func:`save_agent`, :func:`load_agent`): a ``torch.save`` dictionary
 ``{"format": "curiosity-agent", "version": 1, "config": AgentConfig fields, "state_dict": ...,
 "meta": {...}}`` read back with ``weights_only=True`` and checked field by field and tensor by
@@ -74,12 +80,16 @@ class AgentConfig:
     wn_input: bool = False
     """Take w_n as a third number beside the position (the w_n-conditioned agent, issue #11; the
     paper trains one agent per w_n)."""
+    prev_action_input: bool = False
+    """Feed the LSTM the previous action, one-hot (R2D2 feeds the previous action and reward; ours:
+    the heuristic's strength is counting its own stays and moves, issue #11)."""
 
     def __post_init__(self) -> None:
         sizes = [self.view_channels, self.view_size, self.view_fc, self.position_fc, self.lstm_hidden,
                  self.n_actions, *self.fused_fc, *(v for layer in self.conv for v in layer)]
-        if not isinstance(self.wn_input, bool):
-            raise ValueError(f"AgentConfig.wn_input must be True or False, got {self.wn_input!r}")
+        for flag in ("wn_input", "prev_action_input"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"AgentConfig.{flag} must be True or False, got {getattr(self, flag)!r}")
         if any(int(v) != v or v < 1 for v in sizes) or not self.conv:
             raise ValueError(f"AgentConfig: every size must be a positive integer, got {self}")
         side = self.view_size
@@ -107,6 +117,11 @@ class AgentConfig:
         """Numbers entering the position branch: ``[α/360, r/r_max]`` (and w_n)."""
         return 3 if self.wn_input else 2
 
+    @property
+    def lstm_inputs_extra(self) -> int:
+        """Numbers joining the fused features at the LSTM's input: the one-hot previous action."""
+        return self.n_actions if self.prev_action_input else 0
+
 
 NETWORKS = {
     "paper": AgentConfig(),
@@ -118,11 +133,12 @@ fused layer, 256 units; ours, a lever for the CPU budget of issue #11), and a ti
 for tests and debugging runs of seconds."""
 
 
-def network_config(name: str, wn_input: bool = False) -> AgentConfig:
-    """The named shape (:data:`NETWORKS`), with or without the w_n input."""
+def network_config(name: str, wn_input: bool = False, prev_action_input: bool = False) -> AgentConfig:
+    """The named shape (:data:`NETWORKS`), with or without the w_n and previous-action inputs."""
     if name not in NETWORKS:
         raise ValueError(f"unknown network {name!r}: use one of {sorted(NETWORKS)}")
-    return AgentConfig(**{**asdict(NETWORKS[name]), "wn_input": bool(wn_input)})
+    return AgentConfig(**{**asdict(NETWORKS[name]), "wn_input": bool(wn_input),
+                          "prev_action_input": bool(prev_action_input)})
 
 
 def scale_view(view: torch.Tensor) -> torch.Tensor:
@@ -151,11 +167,12 @@ class CuriosityNet(nn.Module):
             fused.append(nn.Linear(width, units))
             width = units
         self.fused = nn.ModuleList(fused)
-        self.lstm = nn.LSTM(width, cfg.lstm_hidden, batch_first=True)
+        self.lstm = nn.LSTM(width + cfg.lstm_inputs_extra, cfg.lstm_hidden, batch_first=True)
         self.value = nn.Linear(cfg.lstm_hidden, 1)
         self.advantage = nn.Linear(cfg.lstm_hidden, cfg.n_actions)
 
-    def encode(self, view: torch.Tensor, position: torch.Tensor, wn: torch.Tensor | None = None) -> torch.Tensor:
+    def encode(self, view: torch.Tensor, position: torch.Tensor, wn: torch.Tensor | None = None,
+               prev_action: torch.Tensor | None = None) -> torch.Tensor:
         """Everything before the LSTM: ``[B, T, ...]`` inputs → ``[B, T, F]`` features. A uint8 view
         is scaled to [0, 1] here; a float view is taken as scaled already (:func:`scale_view`)."""
         b, t = view.shape[:2]
@@ -173,6 +190,12 @@ class CuriosityNet(nn.Module):
         x = torch.cat([x, p], 1)
         for layer in self.fused:
             x = F.relu(layer(x))
+        if self.cfg.prev_action_input:
+            if prev_action is None:
+                raise ValueError("this network takes the previous action as an input "
+                                 "(AgentConfig.prev_action_input): pass prev_action=[B, T], -1 for none")
+            onehot = F.one_hot(prev_action.reshape(b * t).long() + 1, self.cfg.n_actions + 1)[:, 1:]
+            x = torch.cat([x, onehot.to(x.dtype)], 1)
         return x.reshape(b, t, -1)
 
     def head(self, x: torch.Tensor) -> torch.Tensor:
@@ -194,8 +217,9 @@ class CuriosityNet(nn.Module):
         return h.unsqueeze(0), c.unsqueeze(0)
 
     def forward(self, view: torch.Tensor, position: torch.Tensor,
-                state: tuple[torch.Tensor, torch.Tensor] | None = None, wn: torch.Tensor | None = None):
-        x = self.encode(view, position, wn)
+                state: tuple[torch.Tensor, torch.Tensor] | None = None, wn: torch.Tensor | None = None,
+                prev_action: torch.Tensor | None = None):
+        x = self.encode(view, position, wn, prev_action)
         if x.shape[1] == 1:                     # one action-step (acting): the cell is 10× faster
             state = self.lstm_step(x[:, 0], state)
             return self.head(state[0].transpose(0, 1)), state
@@ -297,6 +321,7 @@ class AgentPolicy:
         """A new episode: forget the recurrent state; the ε draws start again from ``seed``, so an
         episode's actions do not depend on the episodes played before it."""
         self.state = None
+        self.prev_action = -1
         self.q_values: np.ndarray | None = None
         self.rng = np.random.default_rng(self.seed)
 
@@ -304,8 +329,12 @@ class AgentPolicy:
         with torch.inference_mode():
             view = torch.from_numpy(np.ascontiguousarray(obs["view"]))[None, None]
             position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
-            q, self.state = self.net(view, position, self.state, wn=self._wn)
+            prev = torch.full((1, 1), self.prev_action, dtype=torch.int64) if self.net.cfg.prev_action_input else None
+            q, self.state = self.net(view, position, self.state, wn=self._wn, prev_action=prev)
         self.q_values = q[0, 0].numpy().copy()
         if self.epsilon > 0.0 and self.rng.random() < self.epsilon:
-            return int(self.rng.integers(len(self.q_values)))
-        return int(np.argmax(self.q_values))
+            action = int(self.rng.integers(len(self.q_values)))
+        else:
+            action = int(np.argmax(self.q_values))
+        self.prev_action = action
+        return action

@@ -20,7 +20,7 @@ def _wn_range(text: str) -> tuple[float, float]:
 #: option dest -> TrainConfig field
 FIELDS = {"platform": "platform", "wn": "w_n", "wn_range": "wn_range", "steps": "steps", "seed": "seed",
           "network": "network", "actors": "n_actors", "actor_procs": "actor_procs", "eval_every": "eval_every",
-          "checkpoint_every": "checkpoint_every"}
+          "checkpoint_every": "checkpoint_every", "prev_action": "prev_action"}
 
 
 def add_parser(sub) -> None:
@@ -63,6 +63,8 @@ def add_parser(sub) -> None:
                    help="go on with the run in DIR from its checkpoint (its config; --steps may be raised)")
     p.add_argument("--seed", type=int, default=None, help="the run's seed (default 0)")
     p.add_argument("--network", choices=["paper", "small", "tiny"], default=None, help="network shape: paper (the default), small or tiny (policy.agent.NETWORKS)")
+    p.add_argument("--prev-action", action="store_const", const=True, default=None,
+                   help="feed the LSTM the previous action, one-hot (as R2D2 does; default off)")
     p.add_argument("--actors", type=int, default=None, help="actors, each with its own env and ε (default 2)")
     p.add_argument("--actor-procs", type=int, default=None,
                    help="worker processes for the actors; 0 runs them in this process (default 1)")

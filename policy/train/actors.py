@@ -63,7 +63,9 @@ class Actor:
         with torch.random.fork_rng(devices=[]):      # its weights come from the learner: leave the
             self.net = CuriosityNet(cfg.agent_config).eval()   # process's torch generator as it was
         self.hidden = cfg.agent_config.lstm_hidden
-        self.builder = SequenceBuilder(cfg.burn_in, cfg.train_len, cfg.n_step, cfg.gamma, self.hidden, actor=self.index)
+        self.prev_input = cfg.agent_config.prev_action_input
+        self.builder = SequenceBuilder(cfg.burn_in, cfg.train_len, cfg.n_step, cfg.gamma, self.hidden, actor=self.index,
+                                       prev_action=self.prev_input)
         self.heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
         if cfg.env == "curiosity":
             from policy.scenes import training_pool
@@ -134,7 +136,10 @@ class Actor:
         with torch.inference_mode():
             view = torch.from_numpy(np.ascontiguousarray(obs["view"]))[None, None]
             position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
-            q, new_state = self.net(view, position, state, wn=self.wn_tensor)
+            prev = None
+            if self.prev_input:
+                prev = torch.full((1, 1), ep["actions"][-1] if ep["actions"] else -1, dtype=torch.int64)
+            q, new_state = self.net(view, position, state, wn=self.wn_tensor, prev_action=prev)
         q = q[0, 0].numpy()
         if ep["demo"]:
             action = int(self.heuristic(obs))

@@ -34,6 +34,12 @@ from policy.agent import CuriosityNet, scale_view
 from policy.train.config import TrainConfig
 
 
+def _prev(batch: dict, part: slice) -> torch.Tensor | None:
+    """The previous actions of entries ``part`` (None where the replay has none)."""
+    prev = batch.get("prev_action")
+    return None if prev is None else prev[:, part]
+
+
 def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch.Tensor]:
     """The LSTM state after the first ``B`` entries, stepped from ``(h0, c0)``; padding skipped."""
     h = batch["h0"].unsqueeze(0).contiguous()
@@ -41,7 +47,7 @@ def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch
     if B == 0:
         return h, c
     with torch.no_grad():
-        x = net.encode(batch["view_burn"], batch["position"][:, :B], batch["wn_steps"][:, :B])
+        x = net.encode(batch["view_burn"], batch["position"][:, :B], batch["wn_steps"][:, :B], _prev(batch, slice(0, B)))
         for t in range(B):
             h1, c1 = net.lstm_step(x[:, t], (h, c))
             keep = batch["valid"][:, t].view(1, -1, 1)
@@ -51,7 +57,7 @@ def burn_in(net: CuriosityNet, batch: dict, B: int) -> tuple[torch.Tensor, torch
 
 def unroll(net: CuriosityNet, batch: dict, B: int, state) -> torch.Tensor:
     """Q over entries ``B..L−1`` from ``state``: ``[batch, T + n, actions]``."""
-    x = net.encode(batch["view_rest"], batch["position"][:, B:], batch["wn_steps"][:, B:])
+    x = net.encode(batch["view_rest"], batch["position"][:, B:], batch["wn_steps"][:, B:], _prev(batch, slice(B, None)))
     out, _ = net.lstm(x, state)
     return net.head(out)
 

@@ -21,6 +21,11 @@ entries no later sequence needs are dropped, so an actor holds at most ``L`` of 
 ``y = ret + disc · Q_target(o_{p+K}, argmax_a Q_online(o_{p+K}, a))`` with ``disc = γ^K``, or 0
 when the episode terminated within those K steps. ``boot`` is ``p + K`` as an index into the
 window. Positions of the trained part that were not acted on have ``mask`` False.
+
+**Previous action** (for a network with ``AgentConfig.prev_action_input``): entry ``p`` also holds
+``a_{p−1}``, the action taken on the observation before it (−1 at ``p = 0`` and in padding), so that
+the burn-in and the unroll feed the network what the actor fed it. The builder remembers the last
+action itself, so the first entry of a window has it even when the entry before was dropped.
 """
 from __future__ import annotations
 
@@ -29,10 +34,13 @@ import numpy as np
 VIEW_SHAPE = (84, 84, 5)
 
 
-def sequence_fields(seq_len: int, train_len: int, hidden: int) -> dict[str, tuple[tuple[int, ...], type]]:
-    """Every array of one sequence: name → (shape, dtype). The replay stores exactly these."""
+def sequence_fields(seq_len: int, train_len: int, hidden: int,
+                    prev_action: bool = False) -> dict[str, tuple[tuple[int, ...], type]]:
+    """Every array of one sequence: name → (shape, dtype). The replay stores exactly these;
+    ``prev_action`` adds the previous action per entry (a network that takes it)."""
     L, T = seq_len, train_len
-    return {
+    extra = {"prev_action": ((L,), np.int64)} if prev_action else {}
+    return {**extra,
         "view": ((L, *VIEW_SHAPE), np.uint8), "position": ((L, 2), np.float32),
         "action": ((L,), np.int64), "reward": ((L,), np.float32), "terminal": ((L,), np.bool_),
         "valid": ((L,), np.bool_), "acted": ((L,), np.bool_),
@@ -43,26 +51,28 @@ def sequence_fields(seq_len: int, train_len: int, hidden: int) -> dict[str, tupl
     }
 
 
-ENTRY_FIELDS = ("view", "position", "h", "c", "action", "reward", "terminal", "acted")
+ENTRY_FIELDS = ("view", "position", "h", "c", "action", "reward", "terminal", "acted", "prev_action")
 
 
 class SequenceBuilder:
     """One actor's episode → sequences (see the module's docstring)."""
 
-    def __init__(self, burn_in: int, train_len: int, n_step: int, gamma: float, hidden: int, actor: int = 0):
+    def __init__(self, burn_in: int, train_len: int, n_step: int, gamma: float, hidden: int, actor: int = 0,
+                 prev_action: bool = False):
         self.B, self.T, self.n, self.gamma, self.hidden = int(burn_in), int(train_len), int(n_step), float(gamma), int(hidden)
         self.L = self.B + self.T + self.n
         self.actor = int(actor)
-        self.fields = sequence_fields(self.L, self.T, self.hidden)
+        self.fields = sequence_fields(self.L, self.T, self.hidden, prev_action)
         self._entries: list[dict] = []
         self._base = 0          # episode position of _entries[0]
         self._k = 0             # the next sequence to emit
+        self._last_action = -1  # the action of the last entry appended (-1: none yet)
         self.episode, self.wn, self.demo = -1, 0.0, False
         self.open = False
 
     def begin(self, episode: int, wn: float = 0.0, demo: bool = False) -> None:
         """Start a new episode (any unfinished one is dropped)."""
-        self._entries, self._base, self._k = [], 0, 0
+        self._entries, self._base, self._k, self._last_action = [], 0, 0, -1
         self.episode, self.wn, self.demo, self.open = int(episode), float(wn), bool(demo), True
 
     def add(self, obs: dict, state: tuple[np.ndarray, np.ndarray], action: int, reward: float,
@@ -97,7 +107,9 @@ class SequenceBuilder:
         self._entries.append({"view": np.asarray(obs["view"], np.uint8), "position": np.asarray(obs["position"], np.float32),
                               "h": np.asarray(h, np.float32).reshape(self.hidden),
                               "c": np.asarray(c, np.float32).reshape(self.hidden),
-                              "action": action, "reward": reward, "terminal": terminal, "acted": acted})
+                              "action": action, "reward": reward, "terminal": terminal, "acted": acted,
+                              "prev_action": self._last_action})
+        self._last_action = action if acted else -1
 
     def _entry(self, p: int) -> dict | None:
         i = p - self._base
@@ -111,6 +123,8 @@ class SequenceBuilder:
         k, B, T, n, L = self._k, self.B, self.T, self.n, self.L
         w0 = k * T - B
         seq = {name: np.zeros(shape, dtype) for name, (shape, dtype) in self.fields.items()}
+        if "prev_action" in seq:
+            seq["prev_action"][:] = -1
         for i in range(L):
             e = self._entry(w0 + i)
             if e is None:
@@ -118,6 +132,8 @@ class SequenceBuilder:
             seq["view"][i], seq["position"][i] = e["view"], e["position"]
             seq["action"][i], seq["reward"][i], seq["terminal"][i] = e["action"], e["reward"], e["terminal"]
             seq["valid"][i], seq["acted"][i] = True, e["acted"]
+            if "prev_action" in seq:
+                seq["prev_action"][i] = e["prev_action"]
         first = self._entry(max(w0, 0))
         seq["h0"], seq["c0"] = first["h"], first["c"]
         for j in range(T):
@@ -154,6 +170,7 @@ class SequenceBuilder:
         stacked = {name: np.stack([e[name] for e in self._entries]) if self._entries else np.zeros((0,))
                    for name in ENTRY_FIELDS}
         return {"entries": stacked, "count": len(self._entries), "base": self._base, "k": self._k,
+                "last_action": self._last_action,
                 "episode": self.episode, "wn": self.wn, "demo": self.demo, "open": self.open}
 
     def load_state_dict(self, d: dict) -> None:
@@ -162,6 +179,9 @@ class SequenceBuilder:
         self._entries = [{"view": np.asarray(ent["view"][i], np.uint8), "position": np.asarray(ent["position"][i], np.float32),
                           "h": np.asarray(ent["h"][i], np.float32), "c": np.asarray(ent["c"][i], np.float32),
                           "action": int(ent["action"][i]), "reward": float(ent["reward"][i]),
-                          "terminal": bool(ent["terminal"][i]), "acted": bool(ent["acted"][i])} for i in range(count)]
+                          "terminal": bool(ent["terminal"][i]), "acted": bool(ent["acted"][i]),
+                          "prev_action": int(ent["prev_action"][i]) if "prev_action" in ent else -1}
+                         for i in range(count)]
         self._base, self._k = int(d["base"]), int(d["k"])
+        self._last_action = int(d.get("last_action", -1))   # checkpoints from before the field: -1
         self.episode, self.wn, self.demo, self.open = int(d["episode"]), float(d["wn"]), bool(d["demo"]), bool(d["open"])

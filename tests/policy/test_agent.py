@@ -84,6 +84,46 @@ def test_bad_config_values_raise():
         AgentConfig(lstm_hidden=0)
     with pytest.raises(ValueError, match="shrinks"):
         AgentConfig(conv=((32, 8, 4), (64, 8, 4), (64, 8, 4)))
+    with pytest.raises(ValueError, match="prev_action_input must be True or False"):
+        AgentConfig(prev_action_input=1)
+
+
+def test_previous_action_input_enters_the_lstm_and_the_policy_feeds_its_own(tmp_path):
+    """With ``prev_action_input`` the network needs the previous action (-1: none, all zeros); it
+    changes the Q-values; stepping equals the sequence; a saved agent keeps the input; and the
+    policy feeds the action it took at the step before (none after a reset)."""
+    net = _net(5, lstm_hidden=32, fused_fc=(64,), prev_action_input=True)
+    assert net.lstm.input_size == 64 + 6
+    view, position = _inputs(1, 4, seed=6)
+    prev = torch.tensor([[-1, 2, 2, 5]])
+    with torch.no_grad():
+        with pytest.raises(ValueError, match="previous action"):
+            net(view, position)
+        q, _ = net(view, position, prev_action=prev)
+        assert not torch.allclose(q, net(view, position, prev_action=torch.tensor([[-1, 0, 0, 0]]))[0])
+        state, steps = None, []
+        for t in range(4):
+            q_t, state = net(view[:, t:t + 1], position[:, t:t + 1], state, prev_action=prev[:, t:t + 1])
+            steps.append(q_t)
+        assert torch.allclose(torch.cat(steps, 1), q, atol=1e-5)
+        x = net.encode(view[:, :1], position[:, :1], prev_action=torch.tensor([[-1]]))
+        assert torch.count_nonzero(x[0, 0, -6:]) == 0                       # "none" is all zeros
+    loaded, _ = load_agent(save_agent(tmp_path / "prev.pt", net))
+    assert loaded.cfg.prev_action_input
+    policy = AgentPolicy(loaded)
+    obs = [{"view": view[0, t].numpy(), "position": position[0, t].numpy()} for t in range(4)]
+    taken, seen = [], []
+    for o in obs:
+        taken.append(policy(o))
+        seen.append(policy.q_values)
+    with torch.no_grad():
+        q_fed, _ = net(view, position, prev_action=torch.tensor([[-1, *taken[:-1]]]))
+        q_none, _ = net(view, position, prev_action=torch.full((1, 4), -1))
+    assert taken == [int(a) for a in q_fed[0].argmax(-1)]
+    np.testing.assert_allclose(np.stack(seen), q_fed[0].numpy(), rtol=0, atol=1e-5)
+    assert not np.allclose(np.stack(seen)[1:], q_none[0, 1:].numpy(), rtol=0, atol=1e-5)
+    policy.reset()
+    assert policy.prev_action == -1 and [policy(o) for o in obs] == taken
 
 
 def test_agent_policy_is_greedy_and_reset_clears_the_state(tmp_path):

@@ -100,11 +100,39 @@ def test_builder_state_round_trip_mid_episode():
             np.testing.assert_array_equal(x[name], y[name], err_msg=name)
 
 
-def test_stored_state_and_burn_in_recover_the_actors_q_values():
+def test_previous_actions_line_up_with_the_episode_across_dropped_entries():
+    """Entry p holds a_{p-1} (action p-1 % 6 in this episode), -1 at p = 0 and in padding, also
+    at a window's first entry whose predecessor the builder has already dropped; a builder
+    restored mid-episode goes on with the same previous action."""
+    def builder():
+        b = SequenceBuilder(B, T, N, GAMMA, H, prev_action=True)
+        b.begin(episode=7, wn=0.3, demo=True)
+        return b
+    _, seqs, _ = _episode(13, terminal=False, builder=builder())
+    assert len(seqs) == 4
+    for seq in seqs:
+        for i in range(B + T + N):
+            p = int(seq["start"]) + i
+            expect = (p - 1) % 6 if seq["valid"][i] and p >= 1 else -1
+            assert int(seq["prev_action"][i]) == expect, (int(seq["start"]), i)
+    assert any(int(s["start"]) > 0 for s in seqs)        # a window that starts after a dropped entry
+    b, first, _ = _episode(13, terminal=False, builder=builder(), stop_after=6)
+    again = SequenceBuilder(B, T, N, GAMMA, H, prev_action=True)
+    again.load_state_dict(b.state_dict())
+    rest = _episode(13, terminal=False, builder=again)[1]
+    for x, y in zip(first + rest, seqs, strict=True):
+        np.testing.assert_array_equal(x["prev_action"], y["prev_action"])
+    assert "prev_action" not in SequenceBuilder(B, T, N, GAMMA, H).fields
+
+
+@pytest.mark.parametrize("prev_action", [False, True], ids=["no-prev-action", "prev-action"])
+def test_stored_state_and_burn_in_recover_the_actors_q_values(prev_action):
     """Every sequence's stored state is the LSTM state the actor carried at the window's first
-    real entry, and burning in from it gives the Q-values the actor saw at each trained step."""
+    real entry, and burning in from it gives the Q-values the actor saw at each trained step
+    (with the previous action as an input too: the replay's previous actions are the actor's)."""
     cfg = TrainConfig(env="debug", network="tiny", burn_in=6, train_len=10, n_step=3, n_actors=1,
-                      batch_size=1, learn_start=1, replay_capacity=10, demo_fraction=0.5, demo_fraction_final=0.5)
+                      batch_size=1, learn_start=1, replay_capacity=10, demo_fraction=0.5, demo_fraction_final=0.5,
+                      prev_action=prev_action)
     torch.manual_seed(0)
     actor = Actor(cfg, 0)
     actor.record = []

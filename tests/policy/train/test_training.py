@@ -138,3 +138,26 @@ def test_cli_resumes_and_plots_a_run(tmp_path, capsys):
     shutil.rmtree(run / "checkpoint")
     assert main(["train", "--resume", str(run), "--no-progress"]) == 2    # nothing to resume
     assert "manifest.json: no such file" in capsys.readouterr().err
+
+
+def test_a_previous_action_run_resumes_bit_exactly_and_replays_the_actors_previous_actions(tmp_path):
+    """``prev_action`` (the LSTM also sees the last action): the replay holds each entry's previous
+    action, equal to the action stored one entry before wherever both lie in the same episode; a
+    run stopped mid-way and resumed ends where an uninterrupted one does; the agent keeps the input."""
+    whole, halves = tmp_path / "whole", tmp_path / "halves"
+    train(tiny(steps=240, prev_action=True), whole, progress=False)
+    train(tiny(steps=120, prev_action=True), halves, progress=False)
+    train(tiny(steps=240, prev_action=True), halves, resume=True, progress=False)
+    a_state, a_arrays = final_state(whole)
+    b_state, b_arrays = final_state(halves)
+    a_state["loop"].pop("commits"), b_state["loop"].pop("commits")
+    assert_same(a_state, b_state)
+    assert_same(a_arrays, b_arrays, "replay")
+    prev, action = a_arrays["prev_action"], a_arrays["action"]
+    valid, acted = a_arrays["valid"], a_arrays["acted"]
+    follows = valid[:, 1:] & acted[:, :-1] & valid[:, :-1]
+    assert follows.sum() > 100
+    np.testing.assert_array_equal(prev[:, 1:][follows], action[:, :-1][follows])
+    assert ((prev == -1) & valid).any() and (prev[~valid] == -1).all()
+    from policy.agent import load_agent
+    assert load_agent(whole / "agent.pt")[0].cfg.prev_action_input
