@@ -12,6 +12,9 @@ figures, and the traces as CSV.
   B, whose steps take 2.5 s or more, many are); the curves join the bins that have steps.
 * Action distribution: the share of all steps that were Motion (left, right, forward,
   backward), Don't Move (stay: a training round if tracking) or Request, as the paper's figures.
+* ``claims.md``: each of the paper's three claims (and the issue's bars) as ratios of two rows'
+  means, ours with a 95 % **paired** bootstrap interval (both rows resampled by the same scenes,
+  since they played the same ones), beside the same ratio of the paper's table values.
 """
 from __future__ import annotations
 
@@ -59,6 +62,29 @@ SWEEP = {"separately trained": ("agent_A_on_A", "agent_A_wn0.3_on_A", "agent_A_w
          "conditioned": ("agent_A_cond_wn0_on_A", "agent_A_cond_wn0.3_on_A", "agent_A_cond_wn0.6_on_A")}
 SWEEP_WN = (0.0, 0.3, 0.6)
 
+CLAIMS = (
+    ("1. A trained agent raises P_telapsed faster than Random", (
+        ("Agent A / Random, platform A", "agent_A_on_A", "random_A", ("itb_t_1min", "itb_t_5min")),
+        ("Agent B / Random, platform B", "agent_B_on_B", "random_B", ("itb_t_1min", "itb_t_5min")),
+        ("Agent A / heuristic, platform A (ours)", "agent_A_on_A", "heuristic_A", ("itb_t_1min", "itb_t_5min")),
+        ("Agent B / heuristic, platform B (ours)", "agent_B_on_B", "heuristic_B", ("itb_t_1min", "itb_t_5min")))),
+    ("2. An agent trained for its own platform beats one trained for the other", (
+        ("Agent A / Agent B, platform A", "agent_A_on_A", "agent_B_on_A", ("itb_t_1min", "itb_t_5min")),
+        ("Agent B / Agent A, platform B", "agent_B_on_B", "agent_A_on_B", ("itb_t_1min", "itb_t_5min")))),
+    ("3. w_n trades benefit per second for benefit per click", (
+        ("Agent A w_n 0.3 / w_n 0", "agent_A_wn0.3_on_A", "agent_A_on_A", ("itb_u_5min", "itb_t_5min")),
+        ("Agent A w_n 0.6 / w_n 0", "agent_A_wn0.6_on_A", "agent_A_on_A", ("itb_u_5min", "itb_t_5min")),
+        ("Agent A w_n 0.6 / w_n 0.3", "agent_A_wn0.6_on_A", "agent_A_wn0.3_on_A", ("itb_u_5min", "itb_t_5min")))),
+    ("The conditioned agent against the separately trained ones (ours; the bar: within 10 %)", (
+        ("conditioned / Agent A, w_n 0", "agent_A_cond_wn0_on_A", "agent_A_on_A", ("itb_t_5min", "itb_u_5min")),
+        ("conditioned / Agent A w_n 0.3, at 0.3", "agent_A_cond_wn0.3_on_A", "agent_A_wn0.3_on_A",
+         ("itb_t_5min", "itb_u_5min")),
+        ("conditioned / Agent A w_n 0.6, at 0.6", "agent_A_cond_wn0.6_on_A", "agent_A_wn0.6_on_A",
+         ("itb_t_5min", "itb_u_5min")))),
+)
+"""The comparisons of ``claims.md``: (title, [(label, numerator row, denominator row, metrics)])."""
+CLAIM_METRICS = {"itb_t_1min": "ITB_t first min", "itb_t_5min": "ITB_t 5 min", "itb_u_5min": "ITB_u 5 min"}
+
 
 # ----------------------------------------------------------------------------- statistics (pure)
 
@@ -80,6 +106,25 @@ def bootstrap_mean(values, n_boot: int, seed: int = 0) -> tuple[float, float, fl
         means = (w @ np.where(finite, x, 0.0)) / (w @ finite)
     lo, hi = np.nanpercentile(means, [2.5, 97.5])
     return float(x[finite].mean()), float(lo), float(hi)
+
+
+def paired_ratio(num, den, n_boot: int, seed: int = 0) -> tuple[float, float, float]:
+    """``mean(num) / mean(den)`` over scenes, and its 95 % percentile interval when the *same*
+    resampled scenes go into both means (``num[i]`` and ``den[i]`` are one scene's values; a NaN
+    scene is left out of that row's means, as in :func:`bootstrap_mean`). A resample whose
+    denominator mean is 0 or NaN gives no ratio and is dropped."""
+    a, b = np.asarray(num, float), np.asarray(den, float)
+    if a.shape != b.shape:
+        raise ValueError(f"paired_ratio: {a.shape} against {b.shape}: the rows must hold the same scenes")
+    fa, fb = np.isfinite(a), np.isfinite(b)
+    if not fa.any() or not fb.any() or b[fb].mean() == 0:
+        return math.nan, math.nan, math.nan
+    w = resample_weights(len(a), n_boot, seed)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratios = ((w @ np.where(fa, a, 0.0)) / (w @ fa)) / ((w @ np.where(fb, b, 0.0)) / (w @ fb))
+    ratios = ratios[np.isfinite(ratios)]
+    lo, hi = np.percentile(ratios, [2.5, 97.5]) if len(ratios) else (math.nan, math.nan)
+    return float(a[fa].mean() / b[fb].mean()), float(lo), float(hi)
 
 
 def p_telapsed_band(traces: list[Trace], seconds: float, n_boot: int, seed: int = 0):
@@ -153,6 +198,37 @@ def table_markdown(name: str, stats: dict, seconds: float, n_scenes: int) -> str
     return "\n".join(lines) + "\n"
 
 
+def claims_markdown(per_scene: dict[str, dict[str, dict[int, float]]], n_boot: int, n_scenes: int) -> str:
+    """``claims.md`` from each row's per-scene figures (row → metric → scene seed → value): the
+    ratios of :data:`CLAIMS`, paired over the scenes both rows played."""
+    col = {"itb_t_5min": 0, "itb_u_5min": 1, "itb_t_1min": 2}
+    lines = ["### The paper's claims as ratios of two rows", "",
+             f"Ratio of the two rows' means over the {n_scenes} evaluation scenes; ours with a 95 % paired bootstrap "
+             "interval (both rows resampled by the same scenes); the paper's is the same ratio of its table values. "
+             "Above 1: the first row is higher.", ""]
+    for title, comparisons in CLAIMS:
+        metrics = comparisons[0][3]
+        lines += [f"#### {title}", "",
+                  "| comparison | " + " | ".join(f"{CLAIM_METRICS[m]} (ours, 95 % CI) | {CLAIM_METRICS[m]} (paper)"
+                                                  for m in metrics) + " |",
+                  "|---|" + "---|" * (2 * len(metrics))]
+        for label, num, den, ms in comparisons:
+            cells = []
+            for m in ms:
+                a, b = per_scene.get(num, {}).get(m), per_scene.get(den, {}).get(m)
+                if a is None or b is None:
+                    cells.append("not run")
+                else:
+                    common = sorted(set(a) & set(b))
+                    r, lo, hi = paired_ratio([a[k] for k in common], [b[k] for k in common], n_boot)
+                    cells.append(f"{r:.2f}× [{lo:.2f}, {hi:.2f}]" if math.isfinite(r) else "n/a")
+                pa, pb = PAPER.get(num), PAPER.get(den)
+                cells.append(f"{pa[col[m]] / pb[col[m]]:.2f}×" if pa and pb else "—")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 # ----------------------------------------------------------------------------- CSV
 
 def _csv(path: Path, header: list[str], rows) -> None:
@@ -197,6 +273,12 @@ def write_report(out: Path, rows, traces: dict[str, list[Trace]], seconds: float
     n_scenes = max((len(v) for v in traces.values()), default=0)
     for name in TABLES:
         atomic_write(out / f"{name}.md", table_markdown(name, stats, seconds, n_scenes).encode())
+    per_scene = {}
+    for row in rows:
+        if stats[row.key]["status"] == "ran":
+            summaries = [(t.scene_seed, t.summary(seconds)) for t in traces[row.key]]
+            per_scene[row.key] = {m: {seed: s[m] for seed, s in summaries} for m in CLAIM_METRICS}
+    atomic_write(out / "claims.md", claims_markdown(per_scene, n_boot, n_scenes).encode())
     write_traces_csv(out / "traces.csv", {k: v for k, v in traces.items() if v})
     keys = list(bands)
     n_bins = int(math.ceil(seconds))

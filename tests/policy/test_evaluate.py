@@ -15,7 +15,7 @@ import torch
 from hil.cli import main
 from policy.agent import CuriosityNet, network_config
 from policy.evaluate import AGENT_FILES, ROWS
-from policy.evaluate_report import bootstrap_mean, p_telapsed_band
+from policy.evaluate_report import bootstrap_mean, claims_markdown, p_telapsed_band, paired_ratio
 from policy.metrics import Trace, p_telapsed
 from policy.train.export import export_agent
 
@@ -63,6 +63,27 @@ def test_bootstrap_mean_is_seeded_and_leaves_out_nan_scenes():
     assert all(math.isnan(v) for v in bootstrap_mean([math.nan], 100))
 
 
+def test_paired_ratio_resamples_both_rows_by_the_same_scenes():
+    # scenes differ a lot, but the first row is exactly twice the second on each: paired, the
+    # ratio is 2 whatever scenes are drawn; unpaired resampling would spread it widely
+    den = [0.001, 0.004, 0.010, 0.002, 0.007]
+    assert paired_ratio([2 * v for v in den], den, 3000) == pytest.approx((2.0, 2.0, 2.0))
+    r, lo, hi = paired_ratio([0.2, 0.1, 0.4, 0.3], [0.1, 0.1, 0.2, 0.2], 4000)
+    assert r == pytest.approx(1.0 / 0.6) and lo < r < hi and lo >= 1.0 and hi <= 2.0   # per-scene ratios lie in [1, 2]
+    assert paired_ratio([0.2, 0.1, 0.4, 0.3], [0.1, 0.1, 0.2, 0.2], 4000) == (r, lo, hi)            # seeded
+    r, _, _ = paired_ratio([math.nan, 0.3, 0.6], [0.1, 0.1, 0.2], 100)        # a NaN scene leaves that row's mean
+    assert r == pytest.approx(0.45 / (0.4 / 3))
+    assert all(math.isnan(v) for v in paired_ratio([0.1, 0.2], [0.0, 0.0], 100))
+    with pytest.raises(ValueError, match="same scenes"):
+        paired_ratio([0.1, 0.2], [0.1], 10)
+    md = claims_markdown({"agent_A_on_A": {"itb_t_1min": {0: 0.02, 1: 0.04}, "itb_t_5min": {0: 0.004, 1: 0.002}},
+                          "random_A": {"itb_t_1min": {0: 0.01, 1: 0.02, 2: 9.0}, "itb_t_5min": {0: 0.002, 1: 0.001, 2: 9.0}}},
+                         1000, 2)
+    # only the scenes both rows played are compared; the paper's ratio is 8.52e-3 / 3.48e-3
+    assert "| Agent A / Random, platform A | 2.00× [2.00, 2.00] | 2.45× | 2.00× [2.00, 2.00] | 1.08× |" in md
+    assert "| Agent B / Random, platform B | not run | 1.55× | not run | 1.03× |" in md
+
+
 def test_the_evaluation_scenes_have_the_papers_obstruction_count():
     from perception.world import generate_scene
     from perception.world.seeds import EVAL_SEEDS
@@ -90,7 +111,7 @@ def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path,
     assert "not shipped" in stderr and "agent_A_wn0.6.pt" in stderr and "agent_A_wn0.pt" not in stderr
     n_rows = len(ROWS) - 1
     assert f"{n_rows * 5} episodes run, 0 already on disk" in stdout
-    for name in ("table1.md", "table2.md", "traces.csv", "p_telapsed.csv", "summary.json", "p_telapsed_A.png",
+    for name in ("table1.md", "table2.md", "claims.md", "traces.csv", "p_telapsed.csv", "summary.json", "p_telapsed_A.png",
                  "p_telapsed_B.png", "p_telapsed_wn.png", "actions.png", "itb_tradeoff.png"):
         assert (out / name).stat().st_size > 0, name
     for png in out.glob("*.png"):
@@ -99,6 +120,14 @@ def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path,
     assert "| Agent A | " in table1 and "2.23e-3" in table1 and "Heuristic w/ B's params" in table1
     assert "| Agent A, w_n = 0.6 | not shipped | 2.04e-3 |" in table2
     assert "| Conditioned agent A, w_n = 0.3 (ours) | " in table2 and table2.count("not shipped") == 4
+    claims = (out / "claims.md").read_text()
+    assert "| Agent A w_n 0.6 / w_n 0 | not run | 8.02× | not run | 0.91× |" in claims     # not shipped
+    rows = json.loads((out / "summary.json").read_text())["rows"]
+    for label, num, den in (("Agent A / Random, platform A", "agent_A_on_A", "random_A"),
+                            ("Agent B / heuristic, platform B (ours)", "agent_B_on_B", "heuristic_B")):
+        ratio = rows[num]["itb_t_1min"]["mean"] / rows[den]["itb_t_1min"]["mean"]    # the tables' means
+        line = next(x for x in claims.splitlines() if x.startswith(f"| {label} | "))
+        assert line.split(" | ")[1].startswith(f"{ratio:.2f}× [" if math.isfinite(ratio) else "n/a"), line
     summary = json.loads((out / "summary.json").read_text())
     assert summary["missing_agents"] == ["agent_A_wn0.6.pt"]
     assert summary["rows"]["agent_A_wn0.6_on_A"]["status"] == "not shipped"
@@ -150,6 +179,7 @@ def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path,
                      "--jobs", "1"], capsys)
     assert rc == 0
     assert (again / "table1.md").read_text() == table1 and (again / "table2.md").read_text() == table2
+    assert (again / "claims.md").read_text() == claims
     assert (again / "traces.csv").read_text() == (out / "traces.csv").read_text()
 
 
