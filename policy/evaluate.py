@@ -200,26 +200,30 @@ def run_episode_task(ident: dict, seeds: tuple[int, ...], agent_path: str | None
 
 # ----------------------------------------------------------------------------- running
 
-def _run_pool(tasks: list, jobs: int, done) -> None:
+def _run_pool(tasks: list, jobs: int, done, task=None) -> None:
+    """Run ``task(ident, seeds, path)`` (default :func:`run_episode_task`, a module-level function)
+    for each of ``tasks`` over ``jobs`` spawned processes, handing each result to ``done`` as soon
+    as its episode ends, so that an interrupted run keeps every episode that finished."""
+    task = task or run_episode_task
     if jobs == 1:                               # in this process: its thread setting and memory restored after
         import torch
         threads = torch.get_num_threads()
         try:
             for ident, seeds, path in tasks:
-                done(ident, run_episode_task(ident, seeds, path))
+                done(ident, task(ident, seeds, path))
         finally:
             torch.set_num_threads(threads)
             _ENVS.clear()
             _AGENTS.clear()
         return
     import multiprocessing
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"), initializer=init_worker)
     try:
-        futures = {pool.submit(run_episode_task, ident, seeds, path): ident for ident, seeds, path in tasks}
+        futures = {pool.submit(task, ident, seeds, path): ident for ident, seeds, path in tasks}
         pending = set(futures)
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+        while pending:                          # (FIRST_EXCEPTION would wait for every task unless one fails)
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in sorted(finished, key=lambda f: f.exception() is not None):
                 done(futures[f], f.result())        # the episodes that ended are kept before an error is raised
     finally:

@@ -63,6 +63,34 @@ def test_bootstrap_mean_is_seeded_and_leaves_out_nan_scenes():
     assert all(math.isnan(v) for v in bootstrap_mean([math.nan], 100))
 
 
+def _flag_task(ident, seeds, flag):
+    """A pool task (module level, so spawned workers can import it): "quick" returns at once;
+    "slow" returns only once the parent has handed "quick"'s result on (the flag file exists)."""
+    import time
+    if ident == "slow":
+        deadline = time.monotonic() + 30.0
+        while not Path(flag).exists():
+            if time.monotonic() > deadline:
+                raise TimeoutError("the quick task's result was not handed on while the slow one ran")
+            time.sleep(0.05)
+    return {"who": ident}
+
+
+def test_the_process_pool_hands_on_each_episode_as_it_ends(tmp_path):
+    """Each finished episode is written at once (so an interrupted run keeps it, and the progress
+    bar moves), not when the last episode of the run ends."""
+    from policy.evaluate import _run_pool
+    flag = tmp_path / "quick-done"
+    got = []
+
+    def done(ident, result):
+        got.append(result["who"])
+        if ident == "quick":
+            flag.touch()
+    _run_pool([("slow", (), str(flag)), ("quick", (), str(flag))], 2, done, task=_flag_task)
+    assert got == ["quick", "slow"]
+
+
 def test_paired_ratio_resamples_both_rows_by_the_same_scenes():
     # scenes differ a lot, but the first row is exactly twice the second on each: paired, the
     # ratio is 2 whatever scenes are drawn; unpaired resampling would spread it widely
