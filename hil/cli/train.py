@@ -62,7 +62,7 @@ def add_parser(sub) -> None:
     p.add_argument("--resume", type=Path, default=None, metavar="DIR",
                    help="go on with the run in DIR from its checkpoint (its config; --steps may be raised)")
     p.add_argument("--seed", type=int, default=None, help="the run's seed (default 0)")
-    p.add_argument("--network", choices=["paper", "small", "tiny"], default=None, help="network shape: paper (the default), small or tiny (policy.agent.NETWORKS)")
+    p.add_argument("--network", choices=["paper", "small", "tiny"], default=None, help="network shape: small (the default: it won on validation, docs/AGENTS.md), paper (the paper's, 4.3 M parameters) or tiny (tests; policy.agent.NETWORKS)")
     p.add_argument("--prev-action", action="store_const", const=True, default=None,
                    help="feed the LSTM the previous action, one-hot (as R2D2 does; default off)")
     p.add_argument("--actors", type=int, default=None, help="actors, each with its own env and ε (default 2)")

@@ -44,10 +44,13 @@ class TrainConfig:
     """The run's seed: network init, every actor's generator and the replay sampler derive from it."""
 
     # -- the network ------------------------------------------------------------------------------
-    network: str = "paper"
+    network: str = "small"
     """"paper" (Fig. DQN-Fused, 4.3 M parameters), "small" (1.0 M) or "tiny" (tests; see
-    policy.agent.NETWORKS). The issue keeps the paper's shape as the default unless the smaller one
-    wins on validation."""
+    policy.agent.NETWORKS). Issue #11 kept the paper's shape as the default unless the smaller one
+    won on validation scenes. It did: Agent A's recipe run with each shape, ε 0.2, on
+    VAL_SEEDS[4:14] over 5 min. The small shape at 60,096 env steps (the shipped Agent A) had
+    1.68e-3 ITB_t, or 0.85× the heuristic's. The paper's shape had 1.50e-3 (0.76×) at 40,128 steps,
+    the same wall time, and fell into a loop, at −4.6e-4, at 60,096 (docs/AGENTS.md)."""
 
     prev_action: bool = False
     """Feed the LSTM the previous action, one-hot (R2D2 feeds the previous action and reward to its
@@ -141,9 +144,9 @@ class TrainConfig:
 
     # -- the run ----------------------------------------------------------------------------------
     steps: int = 200_000
-    """Env steps to train for, rounded up to whole phases (ours: ≈ 1.6 h of these cores at the
-    35 env steps/s that ``curiosity bench agent`` measured with the paper's network, ≈ 1,040
-    updates; validations and checkpoints add a few minutes)."""
+    """Env steps to train for, rounded up to whole phases (ours: ≈ 1,040 updates; ≈ 1 h of these
+    cores with the small network, which trains at ≈ 60 env steps/s with its validations (Agent A
+    at w_n 0.3: 80,064 steps in 22 min), and ≈ 1.6 h with the paper's at 35 steps/s)."""
     eval_every: int = 20_000
     """Env steps between greedy evaluations on validation scenes (ours)."""
     eval_scenes: int = 4
