@@ -107,8 +107,8 @@ class ScenePrefetcher:
         while True:
             try:
                 got = pickle.load(stream)
-            except (EOFError, OSError, pickle.UnpicklingError):
-                results.put(None)                          # the worker is gone
+            except (EOFError, OSError, ValueError, pickle.UnpicklingError):
+                results.put(None)                          # the worker is gone (ValueError: the stream was closed)
                 ready.set()
                 return
             if got == READY:
@@ -208,7 +208,8 @@ class ScenePrefetcher:
             except (OSError, ValueError, subprocess.TimeoutExpired):
                 self._proc.kill()
                 self._proc.wait()
-            self._proc.stdout.close()
+            self._reader.join(timeout=5)                   # the worker has exited: its stdout ends, the reader
+            self._proc.stdout.close()                      # returns; closing it under the reader raised in there
             self._proc = None
         self._pending.clear()
         self._ready.clear()

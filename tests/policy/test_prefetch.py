@@ -29,6 +29,25 @@ def test_take_without_a_request_and_a_worker_error():
         pf.close()
 
 
+def test_close_ends_the_reader_before_closing_its_stream():
+    """The reader thread is gone once close() returns, and a stream closed under it counts as a
+    lost worker rather than an exception in the thread (it was, in a full suite run)."""
+    import io
+    import queue
+    import threading
+    pf = ScenePrefetcher(84, None, None, Trainee().cfg, timeout_s=60)
+    pf.request(-1)                                        # starts the worker (which refuses the seed)
+    assert pf.wait_ready(60)
+    reader = pf._reader
+    pf.close()
+    assert not reader.is_alive()
+    closed = io.BytesIO(b"")
+    closed.close()
+    results, ready = queue.Queue(), threading.Event()
+    ScenePrefetcher._read(closed, results, ready)          # ValueError: I/O operation on closed file
+    assert results.get_nowait() is None and ready.is_set()
+
+
 def test_a_reseed_drops_what_was_asked_for_and_a_lost_worker_stays_lost(tmp_path):
     from perception.world import seeds
     a, b, c = (int(s) for s in seeds.TRAIN_SEEDS[:3])
