@@ -24,8 +24,9 @@ window. Positions of the trained part that were not acted on have ``mask`` False
 
 **Previous action** (for a network with ``AgentConfig.prev_action_input``): entry ``p`` also holds
 ``a_{p−1}``, the action taken on the observation before it (−1 at ``p = 0`` and in padding), so that
-the burn-in and the unroll feed the network what the actor fed it. The builder remembers the last
-action itself, so the first entry of a window has it even when the entry before was dropped.
+the burn-in and the unroll feed the network what the actor fed it. Each entry takes it from the
+entry appended before it (drops only ever remove the oldest entries, never that one), so the first
+entry of a window has it even when its predecessor is gone by then.
 """
 from __future__ import annotations
 
@@ -66,13 +67,12 @@ class SequenceBuilder:
         self._entries: list[dict] = []
         self._base = 0          # episode position of _entries[0]
         self._k = 0             # the next sequence to emit
-        self._last_action = -1  # the action of the last entry appended (-1: none yet)
         self.episode, self.wn, self.demo = -1, 0.0, False
         self.open = False
 
     def begin(self, episode: int, wn: float = 0.0, demo: bool = False) -> None:
         """Start a new episode (any unfinished one is dropped)."""
-        self._entries, self._base, self._k, self._last_action = [], 0, 0, -1
+        self._entries, self._base, self._k = [], 0, 0
         self.episode, self.wn, self.demo, self.open = int(episode), float(wn), bool(demo), True
 
     def add(self, obs: dict, state: tuple[np.ndarray, np.ndarray], action: int, reward: float,
@@ -104,12 +104,12 @@ class SequenceBuilder:
         if not self.open:
             raise RuntimeError("SequenceBuilder: begin() an episode before adding to it")
         h, c = state
+        last = self._entries[-1] if self._entries else None
         self._entries.append({"view": np.asarray(obs["view"], np.uint8), "position": np.asarray(obs["position"], np.float32),
                               "h": np.asarray(h, np.float32).reshape(self.hidden),
                               "c": np.asarray(c, np.float32).reshape(self.hidden),
                               "action": action, "reward": reward, "terminal": terminal, "acted": acted,
-                              "prev_action": self._last_action})
-        self._last_action = action if acted else -1
+                              "prev_action": last["action"] if last is not None and last["acted"] else -1})
 
     def _entry(self, p: int) -> dict | None:
         i = p - self._base
@@ -170,7 +170,6 @@ class SequenceBuilder:
         stacked = {name: np.stack([e[name] for e in self._entries]) if self._entries else np.zeros((0,))
                    for name in ENTRY_FIELDS}
         return {"entries": stacked, "count": len(self._entries), "base": self._base, "k": self._k,
-                "last_action": self._last_action,
                 "episode": self.episode, "wn": self.wn, "demo": self.demo, "open": self.open}
 
     def load_state_dict(self, d: dict) -> None:
@@ -183,5 +182,4 @@ class SequenceBuilder:
                           "prev_action": int(ent["prev_action"][i]) if "prev_action" in ent else -1}
                          for i in range(count)]
         self._base, self._k = int(d["base"]), int(d["k"])
-        self._last_action = int(d.get("last_action", -1))   # checkpoints from before the field: -1
         self.episode, self.wn, self.demo, self.open = int(d["episode"]), float(d["wn"]), bool(d["demo"]), bool(d["open"])
