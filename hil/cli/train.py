@@ -17,6 +17,30 @@ def _wn_range(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _setting(text: str) -> tuple[str, object]:
+    """``FIELD=VALUE`` for ``--set``: a TrainConfig field of a plain type, VALUE read as that type."""
+    import dataclasses
+
+    from policy.train.config import TrainConfig
+
+    field, sep, value = text.partition("=")
+    kinds = {f.name: type(f.default) for f in dataclasses.fields(TrainConfig)
+             if isinstance(f.default, (bool, int, float, str))}
+    if not sep or field not in kinds:
+        near = ", ".join(sorted(kinds))
+        raise argparse.ArgumentTypeError(f"--set takes FIELD=VALUE with FIELD one of TrainConfig's: {near}; "
+                                         f"got {text!r}")
+    kind = kinds[field]
+    try:
+        if kind is bool:
+            if value.lower() not in ("true", "false", "1", "0"):
+                raise ValueError
+            return field, value.lower() in ("true", "1")
+        return field, kind(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--set {field}= takes a {kind.__name__}, got {value!r}") from None
+
+
 #: option dest -> TrainConfig field
 FIELDS = {"platform": "platform", "wn": "w_n", "wn_range": "wn_range", "steps": "steps", "seed": "seed",
           "network": "network", "actors": "n_actors", "actor_procs": "actor_procs", "eval_every": "eval_every",
@@ -70,6 +94,10 @@ def add_parser(sub) -> None:
                    help="worker processes for the actors; 0 runs them in this process (default 1)")
     p.add_argument("--eval-every", type=int, default=None, help="env steps between validations (default 20000)")
     p.add_argument("--checkpoint-every", type=int, default=None, help="env steps between checkpoints (default 20000)")
+    p.add_argument("--set", dest="settings", type=_setting, action="append", default=[], metavar="FIELD=VALUE",
+                   help="set any other TrainConfig field (policy/train/config.py, each with its source), e.g. "
+                   "--set demo_fraction=0.6 --set updates_per_phase=2; repeatable. The run's config.json "
+                   "and its cards record it; a resumed run must keep it")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the summary as JSON on the last line")
     p.set_defaults(func=run)
@@ -105,13 +133,17 @@ def run(args) -> int:
     from policy.train.loop import json_safe, read_run_config, train
 
     given = {field: getattr(args, dest) for dest, field in FIELDS.items() if getattr(args, dest) is not None}
+    for field, value in args.settings:
+        if field in given:
+            raise UsageError(f"--set {field}= is given twice (by its own option or an earlier --set): keep one")
+        given[field] = value
     if args.resume is not None:
         if args.out is not None and args.out.resolve() != args.resume.resolve():
             raise UsageError("--resume DIR goes on in DIR: leave out --out")
         out = args.resume
         cfg = TrainConfig.from_dict({**read_run_config(out).to_dict(), **given})
     else:
-        if args.platform is None:
+        if "platform" not in given:
             raise UsageError("--platform A|B is required for a new run (or --resume DIR)")
         cfg = TrainConfig(**given)
         if args.out is not None:

@@ -140,6 +140,35 @@ def test_cli_resumes_and_plots_a_run(tmp_path, capsys):
     assert "manifest.json: no such file" in capsys.readouterr().err
 
 
+def test_cli_set_gives_the_run_any_config_field(tmp_path, capsys):
+    """``--set FIELD=VALUE`` reaches TrainConfig: a CLI run given tiny()'s fields that way logs the
+    same metrics as tiny() run through the API; a bad field, value or repeat is a usage error."""
+    from hil.cli import main
+    from policy.train.loop import read_run_config
+    cfg = tiny(steps=100)
+    flags = {"platform": "--platform", "network": "--network", "n_actors": "--actors", "actor_procs": "--actor-procs",
+             "steps": "--steps", "eval_every": "--eval-every", "checkpoint_every": "--checkpoint-every"}
+    argv = ["train", "--no-progress", "--out", str(tmp_path / "cli"), "--platform", "A"]
+    for field, value in cfg.to_dict().items():
+        if value != getattr(TrainConfig(), field):
+            argv += [flags[field], str(value)] if field in flags else ["--set", f"{field}={value}"]
+    assert "--set" in argv and main(argv) == 0
+    assert read_run_config(tmp_path / "cli") == cfg
+    train(cfg, tmp_path / "api", progress=False)
+    assert metrics(tmp_path / "cli") == metrics(tmp_path / "api")
+    capsys.readouterr()
+    for setting, message in (("updates_per_phase=two", "--set updates_per_phase= takes a int, got 'two'"),
+                             ("no_such_field=1", "FIELD one of TrainConfig's"),
+                             ("snapshots=maybe", "--set snapshots= takes a bool, got 'maybe'")):
+        with pytest.raises(SystemExit) as exit_:                       # argparse's own usage error
+            main(["train", "--platform", "A", "--set", setting])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
+    assert main(["train", "--platform", "A", "--steps", "5", "--set", "steps=6"]) == 2
+    assert "--set steps= is given twice" in capsys.readouterr().err
+    assert main(["train", "--platform", "A", "--set", "demo_fraction=1.5"]) == 2
+    assert "demo_fraction must lie in [0, 1], got 1.5" in capsys.readouterr().err
+
+
 def test_a_previous_action_run_resumes_bit_exactly_and_replays_the_actors_previous_actions(tmp_path):
     """``prev_action`` (the LSTM also sees the last action): the replay holds each entry's previous
     action, equal to the action stored one entry before wherever both lie in the same episode; a
