@@ -20,6 +20,7 @@ from flight.timing import PLATFORMS
 from policy.agent import NETWORKS, AgentConfig, network_config
 
 ENVS = ("curiosity", "debug")
+DEMO_LOSSES = ("margin", "ce")
 
 
 @dataclass(frozen=True)
@@ -97,7 +98,15 @@ class TrainConfig:
     margin: float = 0.8
     """Large-margin loss: ``max_a [Q(s, a) + margin·(a ≠ a_E)] − Q(s, a_E)`` (DQfD: 0.8)."""
     margin_weight: float = 1.0
-    """λ of the large-margin loss on demonstration steps; 0 turns it off (DQfD: λ_2 = 1)."""
+    """λ of the demonstration loss (``demo_loss``) on demonstration steps; 0 turns it off (DQfD: λ_2 = 1)."""
+    demo_loss: str = "margin"
+    """The demonstration loss: "margin", DQfD's large-margin loss, or "ce", the cross-entropy of the
+    demonstrated action under softmax(Q), behavioural cloning's loss (ours). The heuristic's action
+    depends on its own counters (stays, moves, steps since the last box), which the network does not
+    see. Where the demonstrated actions for one input are spread so that none has half of them, the
+    large-margin loss is smallest with all Q-values equal, and it stayed at the margin, 0.80, for the
+    first 200 updates of every run (docs/AGENTS.md). Cross-entropy is smallest where softmax(Q)
+    matches the spread, so the most demonstrated action comes first."""
 
     # -- the learner ------------------------------------------------------------------------------
     batch_size: int = 32
@@ -172,6 +181,7 @@ class TrainConfig:
 
         check(self.platform in PLATFORMS, f"platform must be one of {sorted(PLATFORMS)}, got {self.platform!r}")
         check(self.env in ENVS, f"env must be one of {ENVS}, got {self.env!r}")
+        check(self.demo_loss in DEMO_LOSSES, f"demo_loss must be one of {DEMO_LOSSES}, got {self.demo_loss!r}")
         check(self.network in NETWORKS, f"network must be one of {sorted(NETWORKS)}, got {self.network!r}")
         check(0.0 <= self.w_n <= 1.0, f"w_n must lie in [0, 1], got {self.w_n}")
         if self.wn_range is not None:

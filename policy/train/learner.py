@@ -13,9 +13,10 @@ One update on a batch of sequences (:mod:`policy.train.sequences` for their layo
    *online* network picks the action and the *target* network values it,
    ``y = ret + disc · Q_target(o_boot, argmax_a Q_online(o_boot, a))``.
 4. **Loss**: Huber on ``δ = Q_online(o_p, a_p) − y`` over the trained positions (``mask``), a mean
-   per sequence weighted by the importance weights; plus ``margin_weight`` × the large-margin
-   loss ``max_a [Q(o, a) + margin·(a ≠ a_E)] − Q(o, a_E)`` on demonstration steps (Hester et al.
-   2018). Adam, gradient norm clipped.
+   per sequence weighted by the importance weights; plus ``margin_weight`` × a demonstration loss
+   on demonstration steps: the large-margin loss ``max_a [Q(o, a) + margin·(a ≠ a_E)] − Q(o, a_E)``
+   (Hester et al. 2018), or with ``demo_loss="ce"`` the cross-entropy ``−log softmax(Q(o, ·))[a_E]``.
+   Adam, gradient norm clipped.
 5. **Priorities** ``η·max|δ| + (1 − η)·mean|δ|`` per sequence (R2D2); the target network is
    copied from the online one every ``target_period`` updates.
 
@@ -92,6 +93,12 @@ def margin_loss(q: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor, marg
     return (j_e * mask).sum() / mask.sum().clamp(min=1.0)
 
 
+def cross_entropy_loss(q: torch.Tensor, actions: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Behavioural cloning's ``−log softmax(Q(o, ·))[a_E]``, averaged where ``mask``."""
+    nll = -F.log_softmax(q, dim=-1).gather(2, actions.unsqueeze(-1)).squeeze(-1)
+    return (nll * mask).sum() / mask.sum().clamp(min=1.0)
+
+
 class Learner:
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
@@ -121,7 +128,8 @@ class Learner:
         loss, large_margin = td_loss, torch.zeros(())
         demo_mask = mask * batch["demo"].float().unsqueeze(1)
         if cfg.margin_weight > 0 and bool(demo_mask.any()):
-            large_margin = margin_loss(q[:, :T], actions, demo_mask, cfg.margin)
+            large_margin = (margin_loss(q[:, :T], actions, demo_mask, cfg.margin) if cfg.demo_loss == "margin"
+                            else cross_entropy_loss(q[:, :T], actions, demo_mask))
             loss = loss + cfg.margin_weight * large_margin
         with torch.no_grad():
             abs_delta = delta.abs() * mask

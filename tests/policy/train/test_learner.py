@@ -1,4 +1,4 @@
-"""The learner's pieces: the double-Q target, the large-margin loss, the target-network copy, the
+"""The learner's pieces: the double-Q target, the two demonstration losses, the target-network copy, the
 replay's prioritised sampling and its refusal of a replay of another shape."""
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import torch
 
 from policy.train.bench import synthetic_batch
 from policy.train.config import TrainConfig
-from policy.train.learner import Learner, burn_in, double_q_targets, margin_loss, to_tensors, unroll
+from policy.train.learner import (Learner, burn_in, cross_entropy_loss, double_q_targets, margin_loss, to_tensors,
+                                  unroll)
 from policy.train.replay import SequenceReplay
 
 
@@ -30,6 +31,57 @@ def test_large_margin_loss():
     assert margin_loss(q, actions, torch.tensor([[1.0, 0.0]]), 0.8).item() == pytest.approx(0.3)
     assert margin_loss(q, actions, torch.tensor([[1.0, 1.0]]), 0.8).item() == pytest.approx((0.3 + 2.8) / 2)
     assert margin_loss(q, torch.tensor([[0, 1]]), torch.tensor([[0.0, 1.0]]), 0.8).item() == pytest.approx(0.0)
+
+
+def test_cross_entropy_loss():
+    q = torch.tensor([[[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+    actions = torch.tensor([[0, 2]])
+    e = float(np.e)
+    assert cross_entropy_loss(q, actions, torch.tensor([[1.0, 0.0]])).item() == pytest.approx(-np.log(e / (e + 2)))
+    assert cross_entropy_loss(q, actions, torch.tensor([[0.0, 1.0]])).item() == pytest.approx(np.log(3))
+    assert cross_entropy_loss(q, actions, torch.tensor([[1.0, 1.0]])).item() == pytest.approx(
+        (-np.log(e / (e + 2)) + np.log(3)) / 2)
+
+
+def _fit(loss_fn, actions: torch.Tensor) -> torch.Tensor:
+    """Q-values of one input, fitted by Adam to the demonstrated ``actions`` of that input."""
+    torch.manual_seed(0)
+    q = (0.01 * torch.randn(6)).requires_grad_()
+    optimizer = torch.optim.Adam([q], lr=0.01)
+    mask = torch.ones(1, actions.shape[1])
+    for _ in range(2000):
+        loss = loss_fn(q.view(1, 1, 6).expand(1, actions.shape[1], 6), actions, mask)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return q.detach()
+
+
+def test_a_spread_demonstrator_leaves_the_margin_loss_flat_and_the_cross_entropy_ranked():
+    """One input, demonstrated as LEFT 40 %, REQUEST 30 %, STAY 30 % (as the heuristic's counters,
+    unseen by the network, spread its actions): the large-margin loss is smallest with equal Q and
+    ends at the margin without ranking LEFT first; the cross-entropy ranks LEFT first and matches
+    the spread (the reason for TrainConfig.demo_loss)."""
+    actions = torch.tensor([[2] * 40 + [1] * 30 + [0] * 30])
+    q = _fit(lambda q, a, m: margin_loss(q, a, m, 0.8), actions)
+    assert margin_loss(q.view(1, 1, 6).expand(1, 100, 6), actions, torch.ones(1, 100), 0.8).item() > 0.79
+    assert float(q[:3].max() - q[:3].min()) < 0.05                     # flat: no ranking learned
+    q = _fit(cross_entropy_loss, actions)
+    assert int(q.argmax()) == 2
+    np.testing.assert_allclose(torch.softmax(q, 0)[:3].numpy(), [0.3, 0.3, 0.4], atol=0.01)
+
+
+def test_the_learner_uses_the_configured_demonstration_loss():
+    seqs = synthetic_batch(_cfg(), 4)
+    arrays = {k: np.stack([np.asarray(s[k]) for s in seqs]) for k in seqs[0]}
+    arrays["demo"][:] = True
+    stats = {name: Learner(_cfg(demo_loss=name)).loss(to_tensors(arrays, 3), torch.ones(4))[2]["margin_loss"]
+             for name in ("margin", "ce")}
+    # an untrained net's Q-values lie close together: the margin loss just above the margin (0.8),
+    # the cross-entropy near that of a uniform choice of 6
+    assert 0.8 <= stats["margin"] < 1.0 and stats["ce"] == pytest.approx(np.log(6), abs=0.05)
+    with pytest.raises(ValueError, match="demo_loss must be one of"):
+        TrainConfig(demo_loss="hinge")
 
 
 def _cfg(**kw):
