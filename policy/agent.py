@@ -21,6 +21,11 @@ one-hot (all zeros at an episode's first step, where there is none), joins the f
 enter the LSTM; ``forward(..., prev_action=...)`` then needs it, ``[B, T]`` int64 with −1 for
 "none". The reward is left out: in flight there is no ground truth to compute it from.
 
+**The tracked box's summary as an input** (ours): with ``AgentConfig.track_input`` three numbers
+read off the view (:func:`track_summary`: a box tracked or not, its share of the view, the best
+detection confidence on it) join the LSTM's input as well. They add no information, only a
+shortcut to what the convolutions would have to learn to read.
+
 **Checkpoint** (:func:`save_agent`, :func:`load_agent`): a ``torch.save`` dictionary
 ``{"format": "curiosity-agent", "version": 1, "config": AgentConfig fields, "state_dict": ...,
 "meta": {...}}`` read back with ``weights_only=True`` and checked field by field and tensor by
@@ -83,11 +88,16 @@ class AgentConfig:
     prev_action_input: bool = False
     """Feed the LSTM the previous action, one-hot (R2D2 feeds the previous action and reward; ours:
     the heuristic's strength is counting its own stays and moves, issue #11)."""
+    track_input: bool = False
+    """Feed the LSTM three numbers read off the view: whether a box is tracked, the share of the
+    view it covers, and the highest detection confidence inside it (ours, issue #11: the numbers
+    the heuristic decides on; in a few hundred updates the convolutions did not learn to read them,
+    docs/AGENTS.md)."""
 
     def __post_init__(self) -> None:
         sizes = [self.view_channels, self.view_size, self.view_fc, self.position_fc, self.lstm_hidden,
                  self.n_actions, *self.fused_fc, *(v for layer in self.conv for v in layer)]
-        for flag in ("wn_input", "prev_action_input"):
+        for flag in ("wn_input", "prev_action_input", "track_input"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(f"AgentConfig.{flag} must be True or False, got {getattr(self, flag)!r}")
         if any(int(v) != v or v < 1 for v in sizes) or not self.conv:
@@ -119,8 +129,9 @@ class AgentConfig:
 
     @property
     def lstm_inputs_extra(self) -> int:
-        """Numbers joining the fused features at the LSTM's input: the one-hot previous action."""
-        return self.n_actions if self.prev_action_input else 0
+        """Numbers joining the fused features at the LSTM's input: the one-hot previous action and the
+        tracked box's summary (:func:`track_summary`)."""
+        return (self.n_actions if self.prev_action_input else 0) + (TRACK_FEATURES if self.track_input else 0)
 
 
 NETWORKS = {
@@ -133,12 +144,27 @@ fused layer, 256 units; ours, a lever for the CPU budget of issue #11), and a ti
 for tests and debugging runs of seconds."""
 
 
-def network_config(name: str, wn_input: bool = False, prev_action_input: bool = False) -> AgentConfig:
-    """The named shape (:data:`NETWORKS`), with or without the w_n and previous-action inputs."""
+def network_config(name: str, wn_input: bool = False, prev_action_input: bool = False,
+                   track_input: bool = False) -> AgentConfig:
+    """The named shape (:data:`NETWORKS`), with or without the w_n, previous-action and tracked-box inputs."""
     if name not in NETWORKS:
         raise ValueError(f"unknown network {name!r}: use one of {sorted(NETWORKS)}")
     return AgentConfig(**{**asdict(NETWORKS[name]), "wn_input": bool(wn_input),
-                          "prev_action_input": bool(prev_action_input)})
+                          "prev_action_input": bool(prev_action_input), "track_input": bool(track_input)})
+
+
+TRACK_FEATURES = 3
+
+
+def track_summary(view: torch.Tensor) -> torch.Tensor:
+    """``[M, N, N, 5]`` scaled views → ``[M, 3]``: 1 if a box is tracked (channel 3 non-zero
+    anywhere), else 0; the share of pixels it covers; the highest detection confidence (channel 4)
+    on its pixels, 0 without one. The heuristic reads the same (policy.baselines)."""
+    tracked = view[..., 3] > 0
+    present = tracked.flatten(1).any(1).to(view.dtype)
+    area = tracked.flatten(1).to(view.dtype).mean(1)
+    confidence = (view[..., 4] * tracked).flatten(1).amax(1)
+    return torch.stack([present, area, confidence], 1)
 
 
 def scale_view(view: torch.Tensor) -> torch.Tensor:
@@ -177,6 +203,7 @@ class CuriosityNet(nn.Module):
         is scaled to [0, 1] here; a float view is taken as scaled already (:func:`scale_view`)."""
         b, t = view.shape[:2]
         x = (view if view.is_floating_point() else scale_view(view)).reshape(b * t, *view.shape[2:])
+        track = track_summary(x) if self.cfg.track_input else None
         x = x.permute(0, 3, 1, 2)
         for conv in self.convs:
             x = F.relu(conv(x))
@@ -196,6 +223,8 @@ class CuriosityNet(nn.Module):
                                  "(AgentConfig.prev_action_input): pass prev_action=[B, T], -1 for none")
             onehot = F.one_hot(prev_action.reshape(b * t).long() + 1, self.cfg.n_actions + 1)[:, 1:]
             x = torch.cat([x, onehot.to(x.dtype)], 1)
+        if track is not None:
+            x = torch.cat([x, track], 1)
         return x.reshape(b, t, -1)
 
     def head(self, x: torch.Tensor) -> torch.Tensor:

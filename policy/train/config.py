@@ -57,6 +57,10 @@ class TrainConfig:
     """Feed the LSTM the previous action, one-hot (R2D2 feeds the previous action and reward to its
     LSTM; ours: off by default, as the agents shipped before it; a lever of issue #11, decided on
     validation scenes; policy.agent.AgentConfig.prev_action_input)."""
+    track_input: bool = False
+    """Feed the LSTM the tracked box's summary read off the view (policy.agent.track_summary; ours:
+    off by default, as the agents shipped before it; a lever of issue #11, decided on validation
+    scenes; policy.agent.AgentConfig.track_input)."""
     # -- acting -----------------------------------------------------------------------------------
     n_actors: int = 2
     """Actors (each one env with its own ε). Two: one per core's worth of env work (ours)."""
@@ -219,7 +223,8 @@ class TrainConfig:
 
     @property
     def agent_config(self) -> AgentConfig:
-        return network_config(self.network, wn_input=self.wn_range is not None, prev_action_input=self.prev_action)
+        return network_config(self.network, wn_input=self.wn_range is not None, prev_action_input=self.prev_action,
+                              track_input=self.track_input)
 
     def actor_eps(self, actor: int, env_steps: int) -> float:
         """Actor ``actor``'s ε after ``env_steps`` env steps (Ape-X's spread, linearly annealed from

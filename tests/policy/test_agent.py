@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from policy.agent import AgentCheckpointError, AgentConfig, AgentPolicy, CuriosityNet, load_agent, save_agent
+from policy.agent import (AgentCheckpointError, AgentConfig, AgentPolicy, CuriosityNet, load_agent, save_agent,
+                          track_summary)
 from policy.baselines import make_policy
 
 
@@ -124,6 +125,34 @@ def test_previous_action_input_enters_the_lstm_and_the_policy_feeds_its_own(tmp_
     assert not np.allclose(np.stack(seen)[1:], q_none[0, 1:].numpy(), rtol=0, atol=1e-5)
     policy.reset()
     assert policy.prev_action == -1 and [policy(o) for o in obs] == taken
+
+
+def test_track_summary_reads_the_tracked_box_as_the_heuristic_does():
+    view = torch.zeros(3, 84, 84, 5)
+    view[1, 10:20, 30:50, 3] = 1.0                         # a tracked box of 10 × 20 px
+    view[1, 12, 40, 4], view[1, 60, 60, 4] = 0.7, 0.9      # a detection on it, a better one off it
+    view[2, 0, 0, 3] = 0.5                                 # one tracked pixel, no detection
+    np.testing.assert_allclose(track_summary(view).numpy(),
+                               [[0, 0, 0], [1, 200 / 84 ** 2, 0.7], [1, 1 / 84 ** 2, 0]], rtol=1e-6)
+
+
+def test_track_input_enters_the_lstm_and_survives_a_checkpoint(tmp_path):
+    """With ``track_input`` the tracked box's summary joins the LSTM's input (the last three
+    features); a box drawn into the view changes them; a saved agent keeps the input."""
+    net = _net(3, lstm_hidden=32, fused_fc=(64,), track_input=True)
+    assert net.lstm.input_size == 64 + 3
+    view, position = _inputs(1, 2, seed=4)
+    view[..., 3] = 0
+    view[0, 1, 40:50, 40:50, 3] = 255
+    with torch.no_grad():
+        x = net.encode(view, position)
+        expected = track_summary(view[0].float() / 255)
+        torch.testing.assert_close(x[0, :, -3:], expected)
+        assert x[0, 0, -3:].tolist() == [0, 0, 0] and x[0, 1, -3] == 1
+    loaded, _ = load_agent(save_agent(tmp_path / "track.pt", net))
+    assert loaded.cfg.track_input and not AgentConfig().track_input
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(view, position)[0], net(view, position)[0])
 
 
 def test_agent_policy_is_greedy_and_reset_clears_the_state(tmp_path):
