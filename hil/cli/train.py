@@ -55,7 +55,7 @@ def add_parser(sub) -> None:
         "(policy.train; every hyperparameter and its source in policy/train/config.py). Shows a progress "
         "bar, evaluates greedily on validation scenes against Random and the heuristic, writes "
         "metrics.jsonl, checkpoints that resume bit-exactly, and agent.pt/best.pt with JSON cards. "
-        "Ctrl-C stops at the end of the current phase with a checkpoint. "
+        "Ctrl-C (or SIGTERM) stops at the end of the current phase with a checkpoint (exit code 130). "
         "'curiosity train plot DIR' draws DIR/training.png from a run's metrics. 'curiosity train ship DIR "
         "--as NAME' writes the run's best agent (by validation) in half precision with its card to "
         "policy/checkpoints/agent_NAME.pt, where curiosity rollout --policy and the daemon take it.",

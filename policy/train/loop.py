@@ -20,8 +20,8 @@ The keys in :data:`WALL_KEYS` measure this machine's speed; every other figure o
 equals the uninterrupted run's. On resume the metrics log is cut back to where the checkpoint was
 taken (what an interrupted sitting wrote after it is played again).
 
-A first Ctrl-C ends the run at the end of the current phase, with a checkpoint; a second one
-interrupts at once.
+A first Ctrl-C or SIGTERM ends the run at the end of the current phase, with a checkpoint; a
+second one interrupts at once.
 """
 from __future__ import annotations
 
@@ -265,12 +265,12 @@ class Trainer:
         self._t_sitting = t_start = time.perf_counter()
         steps0, updates0 = loop["env_steps"], self.learner.updates
         stop = threading.Event()
-        old_handler = None
+        old_handlers = {}
         if threading.current_thread() is threading.main_thread():
-            def on_sigint(signum, frame):
+            def on_stop(signum, frame):                      # Ctrl-C, or SIGTERM (kill, systemd, CI)
                 stop.set()
-                signal.signal(signal.SIGINT, old_handler)   # a second Ctrl-C interrupts at once
-            old_handler = signal.signal(signal.SIGINT, on_sigint)
+                signal.signal(signum, old_handlers[signum])  # a second one interrupts at once
+            old_handlers = {sig: signal.signal(sig, on_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
         bar = tqdm(total=cfg.steps, initial=min(loop["env_steps"], cfg.steps), unit="step", dynamic_ncols=True,
                    disable=not self.progress, desc=f"train {cfg.platform} w_n={cfg.wn_range or cfg.w_n}")
         t_log, steps_log, updates_log, busy = time.perf_counter(), loop["env_steps"], self.learner.updates, 0.0
@@ -302,8 +302,9 @@ class Trainer:
                 self._export("agent")
         finally:
             bar.close()
-            if old_handler is not None and signal.getsignal(signal.SIGINT) is not old_handler:
-                signal.signal(signal.SIGINT, old_handler)
+            for sig, handler in old_handlers.items():
+                if signal.getsignal(sig) is not handler:
+                    signal.signal(sig, handler)
             self.close()
         sitting = time.perf_counter() - t_start
         return {"out": str(self.out), "env_steps": loop["env_steps"], "updates": self.learner.updates,

@@ -4,6 +4,7 @@ run stopped at a checkpoint and resumed ends exactly where an uninterrupted run 
 worker process give the same run as actors in this process; the CLI resumes and plots a run."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -140,18 +141,25 @@ def test_cli_resumes_and_plots_a_run(tmp_path, capsys):
     assert "manifest.json: no such file" in capsys.readouterr().err
 
 
+def cli_argv(cfg: TrainConfig, out: Path) -> list[str]:
+    """``curiosity train`` arguments for a new run of ``cfg`` in ``out``: its options where it has
+    them, ``--set`` for the other fields that differ from the defaults."""
+    flags = {"platform": "--platform", "network": "--network", "n_actors": "--actors", "actor_procs": "--actor-procs",
+             "steps": "--steps", "eval_every": "--eval-every", "checkpoint_every": "--checkpoint-every"}
+    argv = ["train", "--no-progress", "--out", str(out), "--platform", cfg.platform]
+    for field, value in cfg.to_dict().items():
+        if value != getattr(TrainConfig(), field):
+            argv += [flags[field], str(value)] if field in flags else ["--set", f"{field}={value}"]
+    return argv
+
+
 def test_cli_set_gives_the_run_any_config_field(tmp_path, capsys):
     """``--set FIELD=VALUE`` reaches TrainConfig: a CLI run given tiny()'s fields that way logs the
     same metrics as tiny() run through the API; a bad field, value or repeat is a usage error."""
     from hil.cli import main
     from policy.train.loop import read_run_config
     cfg = tiny(steps=100)
-    flags = {"platform": "--platform", "network": "--network", "n_actors": "--actors", "actor_procs": "--actor-procs",
-             "steps": "--steps", "eval_every": "--eval-every", "checkpoint_every": "--checkpoint-every"}
-    argv = ["train", "--no-progress", "--out", str(tmp_path / "cli"), "--platform", "A"]
-    for field, value in cfg.to_dict().items():
-        if value != getattr(TrainConfig(), field):
-            argv += [flags[field], str(value)] if field in flags else ["--set", f"{field}={value}"]
+    argv = cli_argv(cfg, tmp_path / "cli")
     assert "--set" in argv and main(argv) == 0
     assert read_run_config(tmp_path / "cli") == cfg
     train(cfg, tmp_path / "api", progress=False)
@@ -167,6 +175,36 @@ def test_cli_set_gives_the_run_any_config_field(tmp_path, capsys):
     assert "--set steps= is given twice" in capsys.readouterr().err
     assert main(["train", "--platform", "A", "--set", "demo_fraction=1.5"]) == 2
     assert "demo_fraction must lie in [0, 1], got 1.5" in capsys.readouterr().err
+
+
+def test_sigterm_stops_a_cli_run_at_a_checkpoint_it_resumes_from(tmp_path):
+    """A run sent SIGTERM (kill, systemd) ends as after Ctrl-C: at the end of its phase, with a
+    checkpoint, exit code 130, and its worker process gone without an error; resume goes on."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from policy.train.loop import read_run_config
+    run = tmp_path / "run"
+    cfg = tiny(steps=1_000_000, actor_procs=1, checkpoint_every=1_000_000, log_every=20)
+    argv = [sys.executable, "-c", "import sys; from hil.cli import main; sys.exit(main())", *cli_argv(cfg, run)]
+    proc = subprocess.Popen(argv, cwd=Path(__file__).resolve().parents[3], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    log = run / "metrics.jsonl"
+    deadline = time.monotonic() + 120
+    while not (log.exists() and len(log.read_text().splitlines()) >= 3) and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "Fatal Python error" not in err, err
+    state, _ = load_checkpoint(run)
+    steps = state["loop"]["env_steps"]
+    assert 0 < steps < cfg.steps and read_run_config(run) == cfg
+    assert train(dataclasses.replace(cfg, steps=steps + 2 * cfg.n_actors * cfg.phase_steps), run, resume=True,
+                 progress=False)["env_steps"] == steps + 2 * cfg.n_actors * cfg.phase_steps
 
 
 def test_a_previous_action_run_resumes_bit_exactly_and_replays_the_actors_previous_actions(tmp_path):
