@@ -47,6 +47,8 @@ def worker_main() -> None:
             cmd, payload = pickle.load(stdin)
         except EOFError:
             break
+        if cmd == "close":
+            break
         try:
             if cmd == "run":
                 params, n_steps, eps, demo_prob = payload
@@ -57,13 +59,17 @@ def worker_main() -> None:
                 for a, state in zip(actors, payload):
                     a.load_state_dict(state)
                 result = None
-            elif cmd == "close":
-                break
             else:
                 raise ValueError(f"unknown command {cmd!r}")
-            _send(out, ("ok", result))
+            reply = ("ok", result)
         except Exception:
-            _send(out, ("error", traceback.format_exc()))
+            reply = ("error", traceback.format_exc())
+        try:
+            _send(out, reply)
+        except BrokenPipeError:          # the learner is gone (killed): nobody to answer
+            for a in actors:
+                a.close()
+            os._exit(0)                  # without flushing the half-written reply into the dead pipe
     for a in actors:
         a.close()
 
