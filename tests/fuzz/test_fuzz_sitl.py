@@ -152,7 +152,9 @@ def test_random_and_mutated_mavlink_never_breaks_the_vehicle():
     assert not bugs, bugs[:5]
     print(f"fuzz sitl: {count.cases} cases, commands handled: {seen[1]} supported, {seen[0]} unknown, "
           f"{v.endpoint.bad_packets} bad packets")
-    assert seen[1] >= count.cases // 2 and seen[0] > 0, seen    # the commands reached their handlers
+    # the commands reached their handlers: about one supported command per two cases is typical,
+    # but the draws are random (146 of 300 failed a bar of half once), so the bar is a quarter
+    assert seen[1] >= count.cases // 4 and seen[0] > 0, seen
     assert count.cases >= 100, count.summary()
     assert v.endpoint.bad_packets > 0                  # the mutated frames did reach the parser
     # afterwards: heartbeats come back at the default rate and a command is obeyed (read as they
