@@ -91,8 +91,8 @@ class AgentConfig:
     track_input: bool = False
     """Feed the LSTM three numbers read off the view: whether a box is tracked, the share of the
     view it covers, and the highest detection confidence inside it (ours, issue #11: the numbers
-    the heuristic decides on; in a few hundred updates the convolutions did not learn to read them,
-    docs/AGENTS.md)."""
+    the heuristic decides on; trained on the view alone, the cross-entropy run had learned only the
+    heuristic's overall action shares after 200 updates, docs/AGENTS.md)."""
 
     def __post_init__(self) -> None:
         sizes = [self.view_channels, self.view_size, self.view_fc, self.position_fc, self.lstm_hidden,

@@ -59,8 +59,10 @@ class TrainConfig:
     validation scenes; policy.agent.AgentConfig.prev_action_input)."""
     track_input: bool = False
     """Feed the LSTM the tracked box's summary read off the view (policy.agent.track_summary; ours:
-    off by default, as the agents shipped before it; a lever of issue #11, decided on validation
-    scenes; policy.agent.AgentConfig.track_input)."""
+    off by default; a lever of issue #11, decided on validation scenes; policy.agent.AgentConfig.
+    track_input). With ``prev_action`` and demonstrations at 100 % → 20 % it made the shipped
+    Agent B: 1.8× the first Agent B's 5-min ITB_t on VAL_SEEDS[4:24]. For Agent A it tied
+    (docs/AGENTS.md)."""
     # -- acting -----------------------------------------------------------------------------------
     n_actors: int = 2
     """Actors (each one env with its own ε). Two: one per core's worth of env work (ours)."""
@@ -109,7 +111,7 @@ class TrainConfig:
     depends on its own counters (stays, moves, steps since the last box), which the network does not
     see. Where the demonstrated actions for one input are spread so that none has half of them, the
     large-margin loss is smallest with all Q-values equal, and it stayed at the margin, 0.80, for the
-    first 200 updates of every run (docs/AGENTS.md). Cross-entropy is smallest where softmax(Q)
+    first 120-270 updates of every run (docs/AGENTS.md). Cross-entropy is smallest where softmax(Q)
     matches the spread, so the most demonstrated action comes first."""
 
     # -- the learner ------------------------------------------------------------------------------
