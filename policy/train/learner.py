@@ -134,6 +134,7 @@ class Learner:
         with torch.no_grad():
             abs_delta = delta.abs() * mask
             priorities = cfg.priority_eta * abs_delta.max(1).values + (1 - cfg.priority_eta) * abs_delta.sum(1) / count
+            # "margin_loss" is the demonstration loss, whichever demo_loss is (the key of older runs' logs)
             stats = {"loss": float(loss), "td_loss": float(td_loss), "margin_loss": float(large_margin),
                      "td_abs": float(abs_delta.sum() / mask.sum().clamp(min=1.0)),
                      "q_mean": float((q_taken.detach() * mask).sum() / mask.sum().clamp(min=1.0))}
