@@ -332,7 +332,15 @@ class Trainee:
         self._key = next(_OWNER_KEYS)
         self.reset()
 
+    @property
+    def thread_limits(self) -> ThreadLimits:
+        """The trainee's thread limits as a (re-entrant) context: a caller that makes several
+        compute calls in a row (the env's step: a round, an AP pass, a detection) enters it once,
+        so the libraries' thread counts are set and restored once instead of at every call."""
+        return self._threads
+
     # ----------------------------------------------------------------------------- episode state
+
     def reset(self, seed: int | None = None) -> None:
         """Back to the base model for a new episode: head weights, optimiser, replay, generator."""
         with torch.no_grad():

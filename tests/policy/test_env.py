@@ -261,6 +261,40 @@ def test_invalid_actions_and_configs(scenes):
         CuriosityEnv(EnvConfig(mode="eval", eval_seeds=()), scenes=scenes)
 
 
+def test_a_step_sets_the_thread_counts_once_and_restores_them(scenes):
+    # the env's trainee computes on one BLAS thread; a step makes several compute calls (a
+    # round, an AP pass, a detection) and sets and restores the counts once for all of them
+    import threadpoolctl
+    import torch
+    env = make(scenes)
+    blas = env.trainee.thread_limits._blas
+    assert blas and env.trainee.cfg.blas_threads == 1
+    before = [lib.get_num_threads() for lib in blas], torch.get_num_threads()
+    calls = []
+    try:
+        for lib in threadpoolctl.ThreadpoolController().lib_controllers:
+            if lib.user_api == "blas":
+                lib.set_num_threads(2)
+        torch.set_num_threads(2)
+        for lib in blas:                  # count this env's calls (the instance attribute shadows the method)
+            lib.set_num_threads = (lambda n, _set=lib.set_num_threads: (calls.append(n), _set(n))[1])
+        _, info = visible_start(env)
+        trained = 0
+        for action in [REQUEST] + [STAY] * 5 + [LEFT] * 5:
+            calls.clear()
+            _, _, _, _, info = env.step(action)
+            trained += info["trained"]
+            assert calls == [1] * len(blas) + [2] * len(blas), calls    # set once for the step, restored once
+            assert torch.get_num_threads() == 2 and all(lib.get_num_threads() == 2 for lib in blas)
+        assert trained >= 6                                # the steps ran rounds and AP passes
+    finally:
+        for lib in blas:
+            del lib.set_num_threads
+        for lib, n in zip(blas, before[0]):
+            lib.set_num_threads(n)
+        torch.set_num_threads(before[1])
+
+
 def test_prefetched_scenes_give_the_same_episodes(scenes, tmp_path):
     """The worker's scenes (rendered into a fresh cache there) equal the ones made in process."""
     fresh = SceneSupply(84, memory_scenes=2, cache_dir=tmp_path)
