@@ -21,6 +21,8 @@ from policy.agent import NETWORKS, AgentConfig, network_config
 
 ENVS = ("curiosity", "debug")
 DEMO_LOSSES = ("margin", "ce")
+EVAL_SCORES = ("itb_t_1min", "itb_t")
+"""What a run's checks can choose best.pt by (``TrainConfig.eval_score``)."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,10 @@ class TrainConfig:
     evaluation seeds)."""
     eval_seconds: float = 60.0
     """Elapsed time per validation episode (ours: the first minute, where the issue's bar is hardest)."""
+    eval_score: str = "itb_t_1min"
+    """What best.pt is chosen by: "itb_t_1min", the first minute's ITB_t, or "itb_t", ITB_t over the
+    whole ``eval_seconds`` (ours: with 300-s checks on ten scenes the 5-minute figure, where the
+    agents fell short, can choose; docs/AGENTS.md)."""
     snapshots: bool = True
     """Keep every evaluated agent as ``DIR/snapshots/step_<env steps>.pt`` (ours: Agent A0's best by
     its own 4-scene, 1-minute check lost to the heuristic on 10 other validation scenes, and its last
@@ -198,6 +204,7 @@ class TrainConfig:
 
         check(self.platform in PLATFORMS, f"platform must be one of {sorted(PLATFORMS)}, got {self.platform!r}")
         check(self.env in ENVS, f"env must be one of {ENVS}, got {self.env!r}")
+        check(self.eval_score in EVAL_SCORES, f"eval_score must be one of {EVAL_SCORES}, got {self.eval_score!r}")
         check(self.demo_loss in DEMO_LOSSES, f"demo_loss must be one of {DEMO_LOSSES}, got {self.demo_loss!r}")
         check(self.network in NETWORKS, f"network must be one of {sorted(NETWORKS)}, got {self.network!r}")
         check(0.0 <= self.w_n <= 1.0, f"w_n must lie in [0, 1], got {self.w_n}")

@@ -109,10 +109,11 @@ class Validator:
                 "actions": (counts / counts.sum()).round(4).tolist()}
 
     @staticmethod
-    def score(agent_summary: dict) -> float:
-        """One number to pick the best checkpoint by: first-minute ITB_t (mean over the w_n
-        evaluated), or the debug env's return."""
-        values = [s.get("itb_t_1min", s.get("return")) for s in agent_summary.values()]
+    def score(agent_summary: dict, key: str = "itb_t_1min") -> float:
+        """One number to pick the best checkpoint by: the ITB_t that ``key`` names (first minute,
+        or the whole episode: ``TrainConfig.eval_score``; mean over the w_n evaluated), or the
+        debug env's return."""
+        values = [s.get(key, s.get("return")) for s in agent_summary.values()]
         values = [v for v in values if v is not None and np.isfinite(v)]
         return float(np.mean(values)) if values else float("-inf")
 

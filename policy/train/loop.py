@@ -221,7 +221,7 @@ class Trainer:
         if loop["baselines"] is None:
             loop["baselines"] = self.validator.baselines()
         agent = self.validator.agent(self.learner.online)
-        score = Validator.score(agent)
+        score = Validator.score(agent, self.cfg.eval_score)
         best = score > loop["best_score"]
         loop["last_eval"], loop["last_eval_step"] = agent, loop["env_steps"]
         if best:

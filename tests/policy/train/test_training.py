@@ -76,6 +76,24 @@ def test_learns_to_prefer_the_best_action(tmp_path):
     assert int(q.argmax()) == 4 and float(q[4] - q.topk(2).values[1]) > 0.3
 
 
+def test_best_is_chosen_by_the_figure_eval_score_names(tmp_path, monkeypatch):
+    """``eval_score`` picks the ITB_t that chooses best.pt: the first minute by default, the whole
+    check episode with "itb_t"; a name it does not know is refused."""
+    from policy.train import loop
+    from policy.train.evaluation import Validator
+    summary = {"w_n=0": {"itb_t": 2e-3, "itb_t_1min": 5e-3}, "w_n=0.3": {"itb_t": 1e-3, "itb_t_1min": 3e-3}}
+    assert Validator.score(summary) == pytest.approx(4e-3)
+    assert Validator.score(summary, "itb_t") == pytest.approx(1.5e-3)
+    assert Validator.score({"agent": {"return": 2.5}}, "itb_t") == 2.5          # the debug env's figure
+    with pytest.raises(ValueError, match="eval_score must be one of"):
+        tiny(eval_score="itb_t_5min")
+    keys = []
+    real = Validator.score
+    monkeypatch.setattr(loop.Validator, "score", staticmethod(lambda s, key="itb_t_1min": (keys.append(key), real(s, key))[1]))
+    train(tiny(steps=200, eval_every=100, eval_score="itb_t"), tmp_path / "run", progress=False)
+    assert keys == ["itb_t"] * 2                       # each check scored by the configured figure
+
+
 def test_resumed_run_continues_bit_exactly(tmp_path):
     """Stopped at 200 steps (in the middle of episodes; its closing validation is written after the
     last checkpoint, so the resumed run drops it and redoes it later) and resumed to 400."""
