@@ -374,8 +374,7 @@ class CuriosityEnv(gym.Env):
 
     # -- Algorithm 1, one action-step --------------------------------------------------------------
     def step(self, action):
-        fast = isinstance(action, (int, np.integer)) and 0 <= action < self.action_space.n   # Discrete.contains' ints
-        if not fast and not self.action_space.contains(action):
+        if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not one of 0..5 ({', '.join(ACTION_NAMES)})")
         with self.trainee.thread_limits:       # one set-and-restore of the thread counts a step
             return self._step(int(action))
