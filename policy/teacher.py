@@ -272,3 +272,36 @@ class TeacherPolicy:
         self.last = self.plan.pop(0)[1]
         self.decision_s.append(time.perf_counter() - t0)
         return int(self.last.action)
+
+
+class HandoverPolicy:
+    """The teacher for the first ``seconds`` of an episode's elapsed time, then ``then`` (the
+    heuristic, fresh from its reset) for the rest: the demonstrator of ``TrainConfig.demonstrator
+    = "handover"``. The teacher leads where it leads, the first minute on platform A, and the
+    heuristic keeps the five minutes the teacher alone loses by staying in place (docs/AGENTS.md,
+    "The privileged teacher"). Sim only, like the teacher; ``last`` is the teacher's outcome while
+    it plays, None after."""
+
+    def __init__(self, env, then, seconds: float = 60.0, cfg: TeacherConfig | None = None):
+        if not (np.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"HandoverPolicy: seconds must be finite and non-negative, got {seconds!r}")
+        self.env, self.then, self.seconds = env, then, float(seconds)
+        self.teacher = TeacherPolicy(env, cfg)
+        self.last: Outcome | None = None
+
+    @property
+    def decision_s(self) -> list[float]:
+        return self.teacher.decision_s
+
+    def reset(self) -> None:
+        self.teacher.reset()
+        self.then.reset()
+        self.last = None
+
+    def __call__(self, obs: dict) -> int:
+        if self.env.t_elapsed < self.seconds:
+            action = self.teacher(obs)
+            self.last = self.teacher.last
+            return action
+        self.last = None
+        return int(self.then(obs))

@@ -7,7 +7,8 @@ scenes it wins, clicks, steps, the share of stays and requests, and (the teacher
 decision in ms.
 
 Usage: MUJOCO_GL=egl .venv/bin/python scripts/validate_teacher.py PLATFORM FIRST:LAST [SECONDS]
-       [POLICY ...]   (policies: teacher, heuristic, random, teacher:horizon=1;chain_from=1+0 ...; default the three)
+       [POLICY ...]   (policies: teacher, heuristic, random, teacher:horizon=1;chain_from=1+0 ...,
+       handover:SECONDS (the teacher, then the heuristic); default the first three)
 e.g.   scripts/validate_teacher.py A 4:14 300        (VAL_SEEDS[4:14], 5-min episodes)
 """
 import json
@@ -21,11 +22,13 @@ from perception.world import seeds
 from policy.baselines import make_policy
 from policy.env import CuriosityEnv, EnvConfig
 from policy.rollout import run_episode
-from policy.teacher import TeacherConfig, TeacherPolicy
+from policy.teacher import HandoverPolicy, TeacherConfig, TeacherPolicy
 
 
 def build(spec: str, env, platform: str, scene: int):
     name, _, opts = spec.partition(":")
+    if name == "handover":                       # the teacher for SECONDS (default 60), then the heuristic
+        return HandoverPolicy(env, make_policy("heuristic", platform=platform), float(opts or 60.0))
     if name == "teacher":
         kw = {}
         for k, v in (o.split("=") for o in opts.split(";") if o):
@@ -56,7 +59,7 @@ def main(argv) -> None:
                    "itb_t_all": tr.itb_t(seconds), "p0": tr.p0, "p_60s": tr.ap_at(60.0), "p_final": tr.ap_at(seconds),
                    "clicks": tr.clicks_until(seconds), "steps": len(acts), "stays": float(np.mean(acts == STAY)),
                    "requests": float(np.mean(acts == REQUEST)), "wall_s": round(time.perf_counter() - t0, 1)}
-            if isinstance(policy, TeacherPolicy):
+            if isinstance(policy, (TeacherPolicy, HandoverPolicy)):
                 ms = 1e3 * np.asarray(policy.decision_s)
                 rec.update(decision_ms_mean=float(ms.mean()), decision_ms_p50=float(np.median(ms)),
                            decision_ms_p99=float(np.percentile(ms, 99)))

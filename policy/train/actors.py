@@ -9,14 +9,15 @@ them while this episode runs). The env is reset with ``reset(seed=..., options={
 a scene the env refuses (P_0 already wins on every draw of reward views) is replaced by the next
 one drawn. At each step the actor feeds the observation to its network, carrying the LSTM state
 (also in demonstration episodes, so that the state stored with each sequence is the network's);
-the action is the heuristic's in a demonstration, else uniform with probability ε, else greedy.
+the action is the demonstrator's in a demonstration (``TrainConfig.demonstrator``: the heuristic,
+or the privileged teacher handing over to it), else uniform with probability ε, else greedy.
 For the w_n-conditioned agent the reward is recomputed at the episode's w_n from the env's reward
 terms (:func:`policy.reward.step_reward`); otherwise it is the env's.
 
 **Checkpoint**: an actor's state is its generator, the scenes drawn ahead, the current episode's
 seed, scene, w_n, demo flag and actions so far, its LSTM state, and the sequence builder's kept
 entries. Restoring resets a fresh env the same way and replays the actions (envs are
-deterministic under a seed): the env, the heuristic and the observation are then where they were,
+deterministic under a seed): the env, the demonstrator and the observation are then where they were,
 which is checked against the builder's last entry.
 
 **A cached network** (policy.cached): the actor encodes each view's RGB once per (scene, grid
@@ -71,6 +72,15 @@ def view_key(info: dict):
         return None
 
 
+def make_demonstrator(cfg: TrainConfig, env):
+    """The policy that plays an actor's demonstration episodes on ``env`` (``cfg.demonstrator``)."""
+    heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
+    if cfg.demonstrator == "heuristic":
+        return heuristic
+    from policy.teacher import HandoverPolicy
+    return HandoverPolicy(env, heuristic, cfg.handover_s)
+
+
 class Actor:
     def __init__(self, cfg: TrainConfig, index: int, env=None):
         self.cfg, self.index = cfg, int(index)
@@ -87,7 +97,7 @@ class Actor:
                                        discount_time_s=cfg.discount_time_s,
                                        stay_mask=cfg.agent_config.mask_idle_stay)
         self.mask_idle_stay = cfg.agent_config.mask_idle_stay
-        self.heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
+        self.demonstrator = make_demonstrator(cfg, self.env)
         if cfg.env == "curiosity":
             from policy.scenes import training_pool
             self.pool = training_pool(cfg.n_train_scenes)
@@ -137,7 +147,7 @@ class Actor:
         self.obs = obs
         self.state = (torch.zeros(1, 1, self.hidden), torch.zeros(1, 1, self.hidden))
         self.wn_tensor = torch.full((1, 1), wn)
-        self.heuristic.reset()
+        self.demonstrator.reset()
         self.builder.begin(self.ep["id"], wn, demo)
 
     def _reward(self, action: int, reward: float, info: dict) -> float:
@@ -165,7 +175,7 @@ class Actor:
         q = q[0, 0].numpy()
         stay_ok = not self.mask_idle_stay or stay_allowed(self.obs["view"])
         if ep["demo"]:
-            action = int(self.heuristic(obs))
+            action = int(self.demonstrator(obs))
         else:
             action = choose_action(q, stay_ok, self.rng.random() < eps, self.rng)
         next_obs, reward, terminated, truncated, info = self.env.step(action)
@@ -235,11 +245,11 @@ class Actor:
         actions = [int(a) for a in np.asarray(ep.pop("actions"))]
         h, c = torch.as_tensor(np.asarray(ep.pop("h"))).clone(), torch.as_tensor(np.asarray(ep.pop("c"))).clone()
         obs, info, _ = self._reset_env(int(ep["seed"]), int(ep["scene"]))
-        self.heuristic.reset()
+        self.demonstrator.reset()
         last = obs
         for t, action in enumerate(actions):                  # play the episode again up to here
-            if ep["demo"] and int(self.heuristic(obs)) != action:
-                raise RuntimeError(f"actor {self.index}: replaying episode {ep['id']}, the heuristic chose another "
+            if ep["demo"] and int(self.demonstrator(obs)) != action:
+                raise RuntimeError(f"actor {self.index}: replaying episode {ep['id']}, the demonstrator chose another "
                                    f"action at step {t}: the env does not repeat the episode")
             last = obs
             obs, _, terminated, truncated, info = self.env.step(action)

@@ -22,6 +22,7 @@ from policy.agent import NETWORKS, AgentConfig, network_config
 ENVS = ("curiosity", "debug")
 DEMO_LOSSES = ("margin", "ce")
 EVAL_SCORES = ("itb_t_1min", "itb_t")
+DEMONSTRATORS = ("heuristic", "handover")
 """What a run's checks can choose best.pt by (``TrainConfig.eval_score``)."""
 
 
@@ -103,6 +104,16 @@ class TrainConfig:
     beats Random 4× in the first minute on platform A)."""
     demo_fraction_final: float = 0.1
     """... annealed linearly to this (ours: keep some demonstrations, as DQfD keeps its own)."""
+    demonstrator: str = "heuristic"
+    """Who plays the demonstration episodes: "heuristic" (policy.baselines), or "handover", the
+    privileged teacher (policy.teacher: sim only, it looks ahead on the actor's own env and reads
+    the true AP) for the first ``handover_s`` of each episode and the heuristic after it (ours: on
+    ten validation scenes of platform A, VAL_SEEDS[4:14], it is 3.11× the heuristic's first-minute
+    ITB_t and 0.99× its 5-minute one, docs/AGENTS.md). The demonstrations' reward and margin loss
+    are the heuristic's."""
+    handover_s: float = 60.0
+    """Elapsed seconds of an episode the teacher plays in a "handover" demonstration (ours: the
+    issue's first-minute figure; 30 s gave 2.91× and 0.98× on the same scenes)."""
     demo_anneal_steps: int = 100_000
     """Env steps of that annealing (ours)."""
     margin: float = 0.8
@@ -205,6 +216,11 @@ class TrainConfig:
         check(self.platform in PLATFORMS, f"platform must be one of {sorted(PLATFORMS)}, got {self.platform!r}")
         check(self.env in ENVS, f"env must be one of {ENVS}, got {self.env!r}")
         check(self.eval_score in EVAL_SCORES, f"eval_score must be one of {EVAL_SCORES}, got {self.eval_score!r}")
+        check(self.demonstrator in DEMONSTRATORS, f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
+        check(self.demonstrator == "heuristic" or self.env == "curiosity",
+              f"demonstrator {self.demonstrator!r} looks ahead on the CuriosityEnv: it needs env='curiosity'")
+        check(math.isfinite(self.handover_s) and self.handover_s >= 0,
+              f"handover_s must be finite and non-negative, got {self.handover_s}")
         check(self.demo_loss in DEMO_LOSSES, f"demo_loss must be one of {DEMO_LOSSES}, got {self.demo_loss!r}")
         check(self.network in NETWORKS, f"network must be one of {sorted(NETWORKS)}, got {self.network!r}")
         check(0.0 <= self.w_n <= 1.0, f"w_n must lie in [0, 1], got {self.w_n}")

@@ -49,11 +49,19 @@ def provenance(config: dict) -> dict:
     """What a run's agent learned beside, for its card, from the run's ``TrainConfig.to_dict()``:
     ``trainee``, the online settings of the trainee its episodes trained (policy.env.EnvConfig's
     default trainee; None in the debug env), and ``demonstrator``, who played the demonstration
-    episodes ("heuristic", policy.baselines; None without demonstrations)."""
+    episodes ("heuristic", policy.baselines; "teacher for 60 s, then heuristic" for a handover
+    demonstrator, policy.teacher; None without demonstrations)."""
     from perception.trainee import TraineeConfig
     demos = config.get("demo_fraction", 0) > 0 or config.get("demo_fraction_final", 0) > 0
     return {"trainee": None if config.get("env") == "debug" else TraineeConfig().describe(),
-            "demonstrator": "heuristic" if demos else None}
+            "demonstrator": demonstrator_name(config) if demos else None}
+
+
+def demonstrator_name(config: dict) -> str:
+    """Who played a run's demonstrations, in words for its card."""
+    if config.get("demonstrator", "heuristic") == "heuristic":
+        return "heuristic"
+    return f"teacher for {config.get('handover_s', 60.0):g} s, then heuristic"
 
 
 def export_agent(path: str | Path, net: RecurrentQNet, card: dict, half: bool = False) -> Path:

@@ -240,3 +240,41 @@ def test_rollout_and_evaluation_play_the_oracle(scenes, tmp_path):
     assert "teacher_sha256" not in episode_identity(ROW_BY_KEY["heuristic_A"], 0, 300.0, None, "w", "t")
     from hil.flight_check import flyable_rows
     assert "oracle_A" not in flyable_rows() and "heuristic_A" in flyable_rows()     # sim only: never flown
+
+
+
+class Recorded:
+    """A policy that keeps what it was asked: (elapsed time, observation, its action)."""
+
+    def __init__(self, env, inner):
+        self.env, self.inner, self.seen = env, inner, []
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def __call__(self, obs: dict) -> int:
+        action = int(self.inner(obs))
+        self.seen.append((self.env.t_elapsed, {k: np.array(v) for k, v in obs.items()}, action))
+        return action
+
+
+def test_the_handover_plays_the_teacher_until_its_time_then_a_fresh_heuristic(scenes):
+    """The handover demonstrator (TrainConfig.demonstrator "handover"): every step begun before
+    ``seconds`` of elapsed time is the teacher's own choice (as in the same episode played by the
+    teacher alone), every later one the heuristic's, which sees nothing before the handover."""
+    from policy.teacher import HandoverPolicy
+    seconds = 8.0
+    env = make(scenes, "A", seconds=20.0)
+    alone = run_episode(env, TeacherPolicy(env), VAL)
+    then = Recorded(env, make_policy("heuristic", platform="A"))
+    got = run_episode(env, HandoverPolicy(env, then, seconds), VAL)
+    begun = np.concatenate([[0.0], np.asarray(got.t_elapsed_s)[:-1]])
+    n_teacher = int(np.sum(begun < seconds))
+    assert 0 < n_teacher < len(got.action)
+    assert list(got.action[:n_teacher]) == list(alone.action[:n_teacher])
+    assert [t for t, _, _ in then.seen] == list(begun[n_teacher:])
+    assert [a for _, _, a in then.seen] == list(got.action[n_teacher:])
+    fresh = make_policy("heuristic", platform="A")                          # from its reset, fed only
+    assert [int(fresh(obs)) for _, obs, _ in then.seen] == list(got.action[n_teacher:])   # what followed
+    with pytest.raises(ValueError, match="seconds"):
+        HandoverPolicy(env, then, float("nan"))

@@ -113,3 +113,38 @@ def test_a_masked_actor_never_idles_and_records_where_the_stay_was_allowed():
         assert any(not ok for _, ok, _ in chosen) and any(a == STAY for a, ok, _ in chosen if ok)
     finally:
         actor.close()
+
+
+def test_a_handover_actor_demonstrates_the_teachers_first_seconds_and_resumes_exactly():
+    """demonstrator "handover": a demonstration episode's first seconds are the privileged
+    teacher's (it looks ahead on the actor's own env, which it leaves as it found it), and a
+    checkpoint taken in the teacher's part restores on a fresh env, replaying the teacher's choices,
+    and plays on as the original does."""
+    from policy.teacher import HandoverPolicy
+    cfg = _cfg(demonstrator="handover", handover_s=6.0)
+    original = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=40, prefetch=False)))
+    restored = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=40, prefetch=False)))
+    try:
+        assert isinstance(original.demonstrator, HandoverPolicy)
+        chosen = []
+        for _ in range(3):
+            elapsed = original.env.t_elapsed if original.ep is not None else 0.0
+            original.step(eps=1.0, demo_prob=1.0)
+            chosen.append((elapsed, original.demonstrator.last))
+        assert all(last is not None for t, last in chosen if t < 6.0) and chosen[0][1] is not None
+        assert [last.action for _, last in chosen] == original.ep["actions"][:3]
+        state = original.state_dict()
+        restored.load_state_dict(state)
+        restored.net.load_state_dict(original.net.state_dict())
+        a, b = _play(original, 12), _play(restored, 12)
+        for x, y in zip(a[0], b[0]):
+            for name in x:
+                np.testing.assert_array_equal(x[name], y[name], err_msg=name)
+        assert original.ep["actions"] == restored.ep["actions"]
+    finally:
+        original.close()
+        restored.close()
+    with pytest.raises(ValueError, match="demonstrator must be one of"):
+        _cfg(demonstrator="teacher")
+    with pytest.raises(ValueError, match="needs env='curiosity'"):
+        _cfg(demonstrator="handover", env="debug")

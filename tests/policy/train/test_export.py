@@ -138,3 +138,12 @@ def test_ship_takes_a_snapshot_by_its_env_step_and_names_those_kept(tmp_path):
     r = subprocess.run([exe, "train", "ship", str(run), "--as", "B_x", "--which", "newest",
                         "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
     assert r.returncode == 2 and "a snapshot's env step, got 'newest'" in r.stderr
+
+
+def test_the_card_names_the_demonstrator_a_run_used():
+    from policy.train.config import TrainConfig
+    from policy.train.export import provenance
+    assert provenance(TrainConfig().to_dict())["demonstrator"] == "heuristic"
+    handover = TrainConfig(demonstrator="handover", handover_s=45.0).to_dict()
+    assert provenance(handover)["demonstrator"] == "teacher for 45 s, then heuristic"
+    assert provenance({**handover, "demo_fraction": 0.0, "demo_fraction_final": 0.0})["demonstrator"] is None
