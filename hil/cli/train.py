@@ -56,15 +56,17 @@ def add_parser(sub) -> None:
         "bar, evaluates greedily on validation scenes against Random and the heuristic, writes "
         "metrics.jsonl, checkpoints that resume bit-exactly, and agent.pt/best.pt with JSON cards. "
         "Ctrl-C (or SIGTERM) stops at the end of the current phase with a checkpoint (exit code 130). "
-        "'curiosity train plot DIR' draws DIR/training.png from a run's metrics. 'curiosity train ship DIR "
+        "'curiosity train plot DIR' draws DIR/training.png from a run's metrics; 'curiosity train checks DIR' "
+        "prints its validation checks against the heuristic. 'curiosity train ship DIR "
         "--as NAME' writes the run's best agent (by validation) in half precision with its card to "
         "policy/checkpoints/agent_NAME.pt, where curiosity rollout --policy and the daemon take it.",
         epilog="examples: curiosity train --platform A --wn 0 --steps 200000 --out out/train/A_wn0 | "
                "curiosity train --resume out/train/A_wn0 --steps 300000 | curiosity train plot out/train/A_wn0 | "
                "curiosity train ship out/train/A_wn0 --as A_wn0")
-    p.add_argument("what", nargs="?", choices=["plot", "ship"],
-                   help="plot: draw the training curves of the run in DIR; ship: copy its agent to policy/checkpoints")
-    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot or ship")
+    p.add_argument("what", nargs="?", choices=["plot", "ship", "checks"],
+                   help="plot: draw the training curves of the run in DIR; ship: copy its agent to policy/checkpoints; "
+                   "checks: print its validation checks as multiples of the heuristic's (--json: one line each)")
+    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot, ship or read the checks of")
     p.add_argument("--as", dest="ship_as", default=None, metavar="NAME",
                    help="with ship: the shipped name, policy/checkpoints/agent_NAME.pt (e.g. A_wn0, B_wn0, A_cond)")
     p.add_argument("--which", default="best", metavar="best|agent|STEP",
@@ -115,6 +117,18 @@ def run(args) -> int:
             raise UsageError("train plot needs the run directory: curiosity train plot DIR")
         from policy.train.plot import plot_run
         print(f"training curves in {plot_run(args.dir)}")
+        return 0
+    if args.what == "checks":
+        if args.dir is None:
+            raise UsageError("train checks needs the run directory: curiosity train checks DIR")
+        from policy.train.plot import check_rows, format_checks, read_metrics
+        try:
+            rows = check_rows(read_metrics(args.dir))
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        if not rows:
+            raise UsageError(f"{args.dir}: no validation check yet (the first comes after --eval-every env steps)")
+        print("\n".join(json.dumps(r) for r in rows) if args.json else format_checks(rows))
         return 0
     if args.what == "ship":
         import re

@@ -92,3 +92,42 @@ def plot_run(run_dir: str | Path, path: str | Path | None = None) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def check_rows(records: list[dict]) -> list[dict]:
+    """A run's validation checks (``"kind": "eval"`` records of its metrics), one row per check and
+    w_n, each figure also as a multiple of the heuristic's and Random's on the same scenes
+    (``curiosity train checks DIR``). ``objective`` is ``5·p_final − 0.5·w_n·clicks``: the reward's
+    own trade-off over a fixed-length episode, less the scenes' P_0 (the same for every check)."""
+    rows, base = [], {}
+    for rec in records:
+        if rec.get("kind") != "eval":
+            continue
+        for name in ("heuristic", "random"):
+            if isinstance(rec.get(name), dict):
+                base[name] = rec[name]
+        for key, fig in rec.items():
+            if not (key.startswith("w_n=") and isinstance(fig, dict) and "itb_t" in fig):   # (the debug env's: returns)
+                continue
+            w_n = float(key[4:])
+            row = {"env_steps": rec["env_steps"], "updates": rec.get("updates"), "w_n": w_n, "best": bool(rec.get("best")),
+                   **{k: fig.get(k) for k in ("itb_t", "itb_t_1min", "itb_u", "clicks", "p_final")},
+                   "objective": 5 * fig["p_final"] - 0.5 * w_n * fig["clicks"]}
+            for name, b in base.items():
+                for k in ("itb_t", "itb_t_1min"):
+                    row[f"{k}_vs_{name}"] = fig[k] / b[k] if b.get(k) else math.nan
+            rows.append(row)
+    return rows
+
+
+def format_checks(rows: list[dict]) -> str:
+    """``check_rows`` as a text table: 5-minute and first-minute ITB_t as multiples of the heuristic's."""
+    head = f"{'env steps':>10} {'updates':>8} {'w_n':>4} {'5 min':>6} {'1st min':>7} {'ITB_u':>7} {'clicks':>6} " \
+           f"{'P_final':>7} {'objective':>9}"
+    lines = [head + "   (ITB_t as multiples of the heuristic's on the same scenes; * the run's best.pt)"]
+    for r in rows:
+        lines.append(f"{r['env_steps']:>10,} {r['updates'] or 0:>8,} {r['w_n']:>4g} "
+                     f"{r.get('itb_t_vs_heuristic', math.nan):>5.2f}x {r.get('itb_t_1min_vs_heuristic', math.nan):>6.2f}x "
+                     f"{r['itb_u']:>7.4f} {r['clicks']:>6.1f} {r['p_final']:>7.3f} {r['objective']:>9.2f}"
+                     + (" *" if r["best"] else ""))
+    return "\n".join(lines)

@@ -246,3 +246,30 @@ def test_a_previous_action_run_resumes_bit_exactly_and_replays_the_actors_previo
     assert ((prev == -1) & valid).any() and (prev[~valid] == -1).all()
     from policy.agent import load_agent
     assert load_agent(whole / "agent.pt")[0].cfg.prev_action_input
+
+
+def test_train_checks_reads_a_runs_validation_against_its_heuristic(tmp_path, capsys):
+    """``curiosity train checks DIR``: every check and w_n a row, ITB_t as multiples of the
+    baselines of the run's first check (the loop computes them once), the reward's objective."""
+    from hil.cli import main
+    fig = lambda itb_t, itb_1, clicks, p: {"itb_t": itb_t, "itb_t_1min": itb_1, "itb_u": 0.01, "clicks": clicks,
+                                           "p_final": p}
+    records = [{"kind": "train", "env_steps": 10},
+               {"kind": "eval", "env_steps": 100, "updates": 8, "best": True, "w_n=0": fig(1e-3, 4e-3, 10, 0.5),
+                "w_n=0.6": fig(2e-3, 1e-3, 20, 0.7), "heuristic": fig(2e-3, 2e-3, 40, 0.8),
+                "random": fig(1e-3, 1e-3, 20, 0.4)},
+               {"kind": "eval", "env_steps": 200, "updates": 16, "best": False, "w_n=0": fig(3e-3, 1e-3, 30, 0.9)}]
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    assert main(["train", "checks", str(run), "--json"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["env_steps"], r["w_n"]) for r in rows] == [(100, 0.0), (100, 0.6), (200, 0.0)]
+    assert rows[0]["itb_t_vs_heuristic"] == 0.5 and rows[0]["itb_t_1min_vs_heuristic"] == 2.0
+    assert rows[2]["itb_t_vs_heuristic"] == 1.5 and rows[2]["itb_t_vs_random"] == 3.0     # the first check's baselines
+    assert rows[1]["objective"] == pytest.approx(5 * 0.7 - 0.5 * 0.6 * 20)
+    assert main(["train", "checks", str(run)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert len(table) == 4 and table[1].split()[3:5] == ["0.50x", "2.00x"] and table[1].endswith("*")
+    (run / "metrics.jsonl").write_text(json.dumps(records[0]) + "\n")
+    assert main(["train", "checks", str(run)]) == 2 and "no validation check yet" in capsys.readouterr().err
