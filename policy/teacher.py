@@ -78,6 +78,12 @@ class TeacherConfig:
     """How a chain goes on after its first step: "stay", or "cheapest" (the shortest training step,
     ties to a true track and then the view visited least: on platform A a stay, on B, where a
     tracked move costs a stay's 2.5 s, a move to a new view)."""
+    max_stays: int = 0
+    """At most this many stays in a row (0: no cap): a stay beyond it is replaced by the best other
+    outcome and a chain is cut there (ours, for a demonstrator an agent can follow: an agent that
+    cannot see the true AP gain that made the teacher stay learned to stay everywhere, docs/AGENTS.md;
+    on VAL_SEEDS[4:14], 60-s episodes, 1 keeps 2.91× the heuristic's first minute, against 3.11×
+    uncapped, with 37 % stays against 66 %)."""
     chain_below_p0: bool = True
     """Try chains only while AP is at or below P_0 (the valley of the first rounds); False: whenever
     no single step gains."""
@@ -89,6 +95,8 @@ class TeacherConfig:
             raise ValueError(f"TeacherConfig.chain_from takes request (1) and stay (0), got {self.chain_from!r}")
         if not 0.0 < self.true_track_iou <= 1.0:
             raise ValueError(f"TeacherConfig.true_track_iou must be in (0, 1], got {self.true_track_iou}")
+        if isinstance(self.max_stays, bool) or not isinstance(self.max_stays, int) or self.max_stays < 0:
+            raise ValueError(f"TeacherConfig.max_stays must be an integer ≥ 0, got {self.max_stays!r}")
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) or self.horizon < 1:
             raise ValueError(f"TeacherConfig.horizon must be an integer ≥ 1, got {self.horizon!r}")
 
@@ -157,6 +165,7 @@ class TeacherPolicy:
         self.visits = np.zeros(self.env.cfg.disk.n_views, np.int64)
         self.last: Outcome | None = None
         self.plan: list[tuple[tuple, Outcome]] = []       # (the env's fingerprint before, the step)
+        self.stays = 0                                    # stays in a row just played
 
     # -- outcomes --------------------------------------------------------------------------------
     def _true_track(self, view: int, box) -> bool:
@@ -270,6 +279,9 @@ class TeacherPolicy:
         if not (self.plan and self.plan[0][0] == fingerprint(env)):
             self.plan = self.decide()
         self.last = self.plan.pop(0)[1]
+        if self.last.action == STAY and self.cfg.max_stays and self.stays >= self.cfg.max_stays:
+            self.last, self.plan = self.choose([o for o in self.outcomes() if o.action != STAY]), []
+        self.stays = self.stays + 1 if self.last.action == STAY else 0
         self.decision_s.append(time.perf_counter() - t0)
         return int(self.last.action)
 

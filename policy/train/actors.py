@@ -77,8 +77,8 @@ def make_demonstrator(cfg: TrainConfig, env):
     heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
     if cfg.demonstrator == "heuristic":
         return heuristic
-    from policy.teacher import HandoverPolicy
-    return HandoverPolicy(env, heuristic, cfg.handover_s)
+    from policy.teacher import HandoverPolicy, TeacherConfig
+    return HandoverPolicy(env, heuristic, cfg.handover_s, TeacherConfig(max_stays=cfg.teacher_max_stays))
 
 
 class Actor:

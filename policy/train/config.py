@@ -111,6 +111,8 @@ class TrainConfig:
     ten validation scenes of platform A, VAL_SEEDS[4:14], it is 3.11× the heuristic's first-minute
     ITB_t and 0.99× its 5-minute one, docs/AGENTS.md). The demonstrations' reward and margin loss
     are the heuristic's."""
+    teacher_max_stays: int = 0
+    """The teacher's ``TeacherConfig.max_stays`` in a "handover" demonstration (0: no cap)."""
     handover_s: float = 60.0
     """Elapsed seconds of an episode the teacher plays in a "handover" demonstration (ours: the
     issue's first-minute figure; 30 s gave 2.91× and 0.98× on the same scenes)."""
@@ -219,6 +221,8 @@ class TrainConfig:
         check(self.demonstrator in DEMONSTRATORS, f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
         check(self.demonstrator == "heuristic" or self.env == "curiosity",
               f"demonstrator {self.demonstrator!r} looks ahead on the CuriosityEnv: it needs env='curiosity'")
+        check(isinstance(self.teacher_max_stays, int) and self.teacher_max_stays >= 0,
+              f"teacher_max_stays must be a non-negative integer, got {self.teacher_max_stays!r}")
         check(math.isfinite(self.handover_s) and self.handover_s >= 0,
               f"handover_s must be finite and non-negative, got {self.handover_s}")
         check(self.demo_loss in DEMO_LOSSES, f"demo_loss must be one of {DEMO_LOSSES}, got {self.demo_loss!r}")

@@ -61,7 +61,9 @@ def demonstrator_name(config: dict) -> str:
     """Who played a run's demonstrations, in words for its card."""
     if config.get("demonstrator", "heuristic") == "heuristic":
         return "heuristic"
-    return f"teacher for {config.get('handover_s', 60.0):g} s, then heuristic"
+    cap = config.get("teacher_max_stays", 0)
+    capped = "" if not cap else f" (at most {cap} stay{'' if cap == 1 else 's'} in a row)"
+    return f"teacher{capped} for {config.get('handover_s', 60.0):g} s, then heuristic"
 
 
 def export_agent(path: str | Path, net: RecurrentQNet, card: dict, half: bool = False) -> Path:

@@ -278,3 +278,18 @@ def test_the_handover_plays_the_teacher_until_its_time_then_a_fresh_heuristic(sc
     assert [int(fresh(obs)) for _, obs, _ in then.seen] == list(got.action[n_teacher:])   # what followed
     with pytest.raises(ValueError, match="seconds"):
         HandoverPolicy(env, then, float("nan"))
+
+
+def test_a_capped_teacher_never_stays_more_than_its_cap_in_a_row(scenes):
+    """TeacherConfig.max_stays: where the teacher alone stays twice in a row, the capped one plays
+    the best other outcome instead (and cuts its chain): never two stays in a row at cap 1."""
+    env = make(scenes, "A", seconds=20.0)
+    runs = lambda acts: max((len(r) for r in "".join("s" if a == STAY else "." for a in acts).split(".")), default=0)
+    alone = run_episode(env, TeacherPolicy(env), VAL)
+    assert runs(alone.action) >= 2
+    capped = run_episode(env, TeacherPolicy(env, TeacherConfig(max_stays=1)), VAL)
+    assert runs(capped.action) == 1
+    first = next(i for i in range(1, len(alone.action)) if alone.action[i - 1] == alone.action[i] == STAY)
+    assert list(capped.action[:first]) == list(alone.action[:first]) and capped.action[first] != STAY
+    with pytest.raises(ValueError, match="max_stays"):
+        TeacherConfig(max_stays=-1)

@@ -146,4 +146,6 @@ def test_the_card_names_the_demonstrator_a_run_used():
     assert provenance(TrainConfig().to_dict())["demonstrator"] == "heuristic"
     handover = TrainConfig(demonstrator="handover", handover_s=45.0).to_dict()
     assert provenance(handover)["demonstrator"] == "teacher for 45 s, then heuristic"
+    capped = TrainConfig(demonstrator="handover", teacher_max_stays=1).to_dict()
+    assert provenance(capped)["demonstrator"] == "teacher (at most 1 stay in a row) for 60 s, then heuristic"
     assert provenance({**handover, "demo_fraction": 0.0, "demo_fraction_final": 0.0})["demonstrator"] is None
