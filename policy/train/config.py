@@ -22,8 +22,9 @@ from policy.agent import NETWORKS, AgentConfig, network_config
 ENVS = ("curiosity", "debug")
 DEMO_LOSSES = ("margin", "ce")
 EVAL_SCORES = ("itb_t_1min", "itb_t")
-DEMONSTRATORS = ("heuristic", "handover")
 """What a run's checks can choose best.pt by (``TrainConfig.eval_score``)."""
+DEMONSTRATORS = ("heuristic", "handover")
+"""Who can play a run's demonstration episodes (``TrainConfig.demonstrator``)."""
 
 
 @dataclass(frozen=True)
@@ -99,25 +100,26 @@ class TrainConfig:
 
     # -- demonstrations (DQfD) --------------------------------------------------------------------
     demo_fraction: float = 0.3
-    """Share of episodes played by policy.baselines' heuristic, stored in the replay as
+    """Share of episodes played by the demonstrator (``demonstrator``), stored in the replay as
     demonstrations (DQfD; ours: the budget is thousands of updates, and the heuristic already
     beats Random 4× in the first minute on platform A)."""
     demo_fraction_final: float = 0.1
     """... annealed linearly to this (ours: keep some demonstrations, as DQfD keeps its own)."""
+    demo_anneal_steps: int = 100_000
+    """Env steps of that annealing (ours)."""
     demonstrator: str = "heuristic"
     """Who plays the demonstration episodes: "heuristic" (policy.baselines), or "handover", the
     privileged teacher (policy.teacher: sim only, it looks ahead on the actor's own env and reads
     the true AP) for the first ``handover_s`` of each episode and the heuristic after it (ours: on
     ten validation scenes of platform A, VAL_SEEDS[4:14], it is 3.11× the heuristic's first-minute
-    ITB_t and 0.99× its 5-minute one, docs/AGENTS.md). The demonstrations' reward and margin loss
-    are the heuristic's."""
+    ITB_t and 0.99× its 5-minute one). Its demonstrations are stored and weighed as the heuristic's.
+    Two runs with it learned only its most frequent action, to stay or (capped) to ask, and were
+    stopped: no shipped agent used it (docs/AGENTS.md, "A handover demonstrator")."""
     teacher_max_stays: int = 0
     """The teacher's ``TeacherConfig.max_stays`` in a "handover" demonstration (0: no cap)."""
     handover_s: float = 60.0
     """Elapsed seconds of an episode the teacher plays in a "handover" demonstration (ours: the
     issue's first-minute figure; 30 s gave 2.91× and 0.98× on the same scenes)."""
-    demo_anneal_steps: int = 100_000
-    """Env steps of that annealing (ours)."""
     margin: float = 0.8
     """Large-margin loss: ``max_a [Q(s, a) + margin·(a ≠ a_E)] − Q(s, a_E)`` (DQfD: 0.8)."""
     margin_weight: float = 1.0

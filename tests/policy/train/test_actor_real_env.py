@@ -133,6 +133,7 @@ def test_a_handover_actor_demonstrates_the_teachers_first_seconds_and_resumes_ex
             chosen.append((elapsed, original.demonstrator.last))
         assert all(last is not None for t, last in chosen if t < 6.0) and chosen[0][1] is not None
         assert [last.action for _, last in chosen] == original.ep["actions"][:3]
+        assert original.env.t_elapsed < 6.0                                 # still in the teacher's part
         state = original.state_dict()
         restored.load_state_dict(state)
         restored.net.load_state_dict(original.net.state_dict())
