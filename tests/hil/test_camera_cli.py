@@ -100,7 +100,9 @@ def test_with_mavsdk_the_poses_follow_the_sitl_vehicles_telemetry(tmp_path):
     assert rc == 0, output
     assert len(got) >= N - 2, output
     stamps = [f.stamp_s for f in got]
-    assert stamps[0] > 0 and all(b > a for a, b in zip(stamps, stamps[1:]))      # the vehicle's clock
+    # the vehicle's clock, never going back; two frames sent back to back (the loop catching up
+    # after a stall, as under a loaded test run) may carry the same telemetry time
+    assert stamps[0] > 0 and all(b >= a for a, b in zip(stamps, stamps[1:]))
     assert stamps[-1] - stamps[0] == pytest.approx((len(got) - 1) * 0.1 * 2, rel=0.5)  # 10 fps at speed 2
     for f in got:
         east_m, north_m, up_m = f.position_enu_m
