@@ -220,6 +220,13 @@ def socket_cut(loop: Loop, op: WebOperator, monkeypatch):
     assert wait_until(lambda: op.pages == 1, 10.0)
 
 
+def wait_connected(page) -> None:
+    """The page's socket is open again. The label reads "connected" from the socket's open and
+    "connected · online as ..." once the server's first state arrives, which may come before a poll
+    sees the first (CI failed once on an exact match): either counts."""
+    page.wait_for_function("() => document.getElementById('conn').textContent.startsWith('connected')")
+
+
 def test_a_page_key_is_read_only_when_well_formed():
     assert proto.page_key("/ws?page=0123abcdEF_-") == "0123abcdEF_-"
     for path in ("/ws", "/ws?page=short", "/ws?page=" + "a" * 65, "/ws?page=abcdefgh%20", "/ws?page=abc/defgh",
@@ -238,7 +245,7 @@ def test_a_page_whose_socket_drops_keeps_its_box_and_learns_what_it_missed(brows
         drawn = page.evaluate("curiosityOperator.box")
         with socket_cut(loop, op, monkeypatch):
             pass
-        page.wait_for_function("() => document.getElementById('conn').textContent === 'connected'")
+        wait_connected(page)
         # the same request came again on the new socket: the box the operator drew is still there
         assert page.evaluate("curiosityOperator.request")["id"] == shown["id"]
         assert page.evaluate("curiosityOperator.box") == drawn
@@ -248,7 +255,7 @@ def test_a_page_whose_socket_drops_keeps_its_box_and_learns_what_it_missed(brows
         wait_text(page, "banner", "answered by alice (you)")
         with socket_cut(loop, op, monkeypatch):       # back again: still the page that answered
             pass
-        page.wait_for_function("() => document.getElementById('conn').textContent === 'connected'")
+        wait_connected(page)
         wait_text(page, "banner", "answered by alice (you)")
 
         # a request that another operator answers while the page is away: it shows how it ended,
