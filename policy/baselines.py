@@ -16,6 +16,7 @@ itself, is :mod:`policy.teacher`; :func:`make_policy` names it "oracle".)
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,24 @@ class HeuristicConfig:
         if platform == "B":
             return cls(refresh_moves=2, max_stays=1)
         raise ValueError(f"unknown platform {platform!r}: use 'A' or 'B'")
+
+    @classmethod
+    def priced(cls, platform: str, w_n: float) -> "HeuristicConfig":
+        """``platform``'s settings with the refresh spaced out as clicks cost more:
+        ``refresh_moves = 2 + round(w_n / 0.075)`` (2 at w_n 0, 6 at 0.3, 10 at 0.6). The
+        demonstrator of the w_n > 0 and w_n-conditioned agents (``TrainConfig.demonstrator``
+        "priced"), whose reward charges for every click.
+
+        Chosen on ten validation scenes of platform A (VAL_SEEDS[4:14], 300-s episodes,
+        ``scripts/validate_teacher.py A 4:14 300 heuristic heuristic:refresh_moves=N ...``), against
+        refresh_moves 2 (47.1 clicks): 3 keeps 1.01x its 5-min ITB_t at 1.36x its ITB_u (35.4 clicks),
+        4 0.96x / 1.59x (29.3), 6 0.96x / 2.04x (24.0), 8 0.92x / 2.33x (21.1), 10 0.85x / 2.49x (18.9),
+        12 0.75x / 2.43x (17.7), 16 0.44x / 1.62x (14.9), never 7.3 clicks and AP below P_0. 6 is the
+        paper's w_n 0.3 trade (2.5x ITB_u at 0.95x ITB_t) and 10 the most ITB_u there is; the first
+        minute pays for both (0.40x and 0.32x the heuristic's ITB_t)."""
+        if not (math.isfinite(w_n) and 0.0 <= w_n <= 1.0):
+            raise ValueError(f"w_n must lie in [0, 1], got {w_n!r}")
+        return dataclasses.replace(cls.for_platform(platform), refresh_moves=2 + round(w_n / 0.075))
 
 
 class HeuristicPolicy:

@@ -8,7 +8,8 @@ decision in ms.
 
 Usage: MUJOCO_GL=egl .venv/bin/python scripts/validate_teacher.py PLATFORM FIRST:LAST [SECONDS]
        [POLICY ...]   (policies: teacher, heuristic, random, teacher:horizon=1;chain_from=1+0 ...,
-       handover:SECONDS (the teacher, then the heuristic); default the first three)
+       handover:SECONDS (the teacher, then the heuristic), heuristic:refresh_moves=4;max_stays=1
+       (the heuristic with settings other than its platform's); default the first three)
 e.g.   scripts/validate_teacher.py A 4:14 300        (VAL_SEEDS[4:14], 5-min episodes)
 """
 import json
@@ -38,6 +39,9 @@ def build(spec: str, env, platform: str, scene: int):
             else:
                 kw[k] = v if isinstance(default, str) else type(default)(float(v))
         return TeacherPolicy(env, TeacherConfig(**kw))
+    if name == "heuristic" and opts:
+        kw = {k: int(v) if k != "confident" else float(v) for k, v in (o.split("=") for o in opts.split(";"))}
+        return make_policy(name, platform=platform, **kw)
     return make_policy(name, seed=scene, platform=platform)
 
 
@@ -56,7 +60,7 @@ def main(argv) -> None:
             tr = run_episode(env, policy, scene)
             acts = np.asarray(tr.action)
             rec = {"platform": platform, "policy": spec, "scene": scene, "itb_t_1min": tr.itb_t(60.0),
-                   "itb_t_all": tr.itb_t(seconds), "p0": tr.p0, "p_60s": tr.ap_at(60.0), "p_final": tr.ap_at(seconds),
+                   "itb_t_all": tr.itb_t(seconds), "itb_u_all": tr.itb_u(seconds), "p0": tr.p0, "p_60s": tr.ap_at(60.0), "p_final": tr.ap_at(seconds),
                    "clicks": tr.clicks_until(seconds), "steps": len(acts), "stays": float(np.mean(acts == STAY)),
                    "requests": float(np.mean(acts == REQUEST)), "wall_s": round(time.perf_counter() - t0, 1)}
             if isinstance(policy, (TeacherPolicy, HandoverPolicy)):
@@ -71,13 +75,13 @@ def main(argv) -> None:
     for spec, rs in rows.items():
         out = {"summary": spec, "platform": platform, "scenes": span, "seconds": seconds,
                "trainee": {k: v for k, v in trainee.items() if k != "base_model"}}
-        for key in ("itb_t_1min", "itb_t_all", "clicks", "steps", "stays", "requests"):
-            out[key] = float(np.mean([r[key] for r in rs]))
+        for key in ("itb_t_1min", "itb_t_all", "itb_u_all", "clicks", "steps", "stays", "requests"):
+            out[key] = float(np.nanmean([r[key] for r in rs]))
         if base is not None:
-            for key in ("itb_t_1min", "itb_t_all"):
+            for key in ("itb_t_1min", "itb_t_all", "itb_u_all"):
                 h = np.array([r[key] for r in base])
                 x = np.array([r[key] for r in rs])
-                out[f"{key}_vs_heuristic"] = float(x.mean() / h.mean()) if h.mean() else float("nan")
+                out[f"{key}_vs_heuristic"] = float(np.nanmean(x) / np.nanmean(h)) if np.nanmean(h) else float("nan")
                 out[f"{key}_wins"] = int(np.sum(x > h))
         if "decision_ms_mean" in rs[0]:
             out["decision_ms_mean"] = float(np.mean([r["decision_ms_mean"] for r in rs]))

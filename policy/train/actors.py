@@ -75,7 +75,7 @@ def view_key(info: dict):
 def make_demonstrator(cfg: TrainConfig, env):
     """The policy that plays an actor's demonstration episodes on ``env`` (``cfg.demonstrator``)."""
     heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
-    if cfg.demonstrator == "heuristic":
+    if cfg.demonstrator in ("heuristic", "priced"):      # "priced": Actor._price_demonstrator sets its w_n's
         return heuristic
     from policy.teacher import HandoverPolicy, TeacherConfig
     return HandoverPolicy(env, heuristic, cfg.handover_s, TeacherConfig(max_stays=cfg.teacher_max_stays))
@@ -147,8 +147,14 @@ class Actor:
         self.obs = obs
         self.state = (torch.zeros(1, 1, self.hidden), torch.zeros(1, 1, self.hidden))
         self.wn_tensor = torch.full((1, 1), wn)
+        self._price_demonstrator(wn)
         self.demonstrator.reset()
         self.builder.begin(self.ep["id"], wn, demo)
+
+    def _price_demonstrator(self, wn: float) -> None:
+        """A "priced" demonstrator plays each episode with its w_n's settings."""
+        if self.cfg.demonstrator == "priced":
+            self.demonstrator.cfg = HeuristicConfig.priced(self.cfg.platform, wn)
 
     def _reward(self, action: int, reward: float, info: dict) -> float:
         """The env's reward, or, for the conditioned agent, the same step at the episode's w_n."""
@@ -245,6 +251,7 @@ class Actor:
         actions = [int(a) for a in np.asarray(ep.pop("actions"))]
         h, c = torch.as_tensor(np.asarray(ep.pop("h"))).clone(), torch.as_tensor(np.asarray(ep.pop("c"))).clone()
         obs, info, _ = self._reset_env(int(ep["seed"]), int(ep["scene"]))
+        self._price_demonstrator(float(ep["wn"]))
         self.demonstrator.reset()
         last = obs
         for t, action in enumerate(actions):                  # play the episode again up to here

@@ -23,7 +23,7 @@ ENVS = ("curiosity", "debug")
 DEMO_LOSSES = ("margin", "ce")
 EVAL_SCORES = ("itb_t_1min", "itb_t")
 """What a run's checks can choose best.pt by (``TrainConfig.eval_score``)."""
-DEMONSTRATORS = ("heuristic", "handover")
+DEMONSTRATORS = ("heuristic", "priced", "handover")
 """Who can play a run's demonstration episodes (``TrainConfig.demonstrator``)."""
 
 
@@ -108,7 +108,11 @@ class TrainConfig:
     demo_anneal_steps: int = 100_000
     """Env steps of that annealing (ours)."""
     demonstrator: str = "heuristic"
-    """Who plays the demonstration episodes: "heuristic" (policy.baselines), or "handover", the
+    """Who plays the demonstration episodes: "heuristic" (policy.baselines); "priced", the heuristic
+    with its refresh spaced out by the episode's w_n (``HeuristicConfig.priced``: it asks again after
+    2 + round(w_n / 0.075) moves; the same as "heuristic" at w_n 0), for agents whose reward charges
+    for clicks (ours: the plain heuristic's demonstrations held the w_n 0.3 agent at its 48 clicks);
+    or "handover", the
     privileged teacher (policy.teacher: sim only, it looks ahead on the actor's own env and reads
     the true AP) for the first ``handover_s`` of each episode and the heuristic after it (ours: on
     ten validation scenes of platform A, VAL_SEEDS[4:14], it is 3.11× the heuristic's first-minute
@@ -221,7 +225,7 @@ class TrainConfig:
         check(self.env in ENVS, f"env must be one of {ENVS}, got {self.env!r}")
         check(self.eval_score in EVAL_SCORES, f"eval_score must be one of {EVAL_SCORES}, got {self.eval_score!r}")
         check(self.demonstrator in DEMONSTRATORS, f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
-        check(self.demonstrator == "heuristic" or self.env == "curiosity",
+        check(self.demonstrator in ("heuristic", "priced") or self.env == "curiosity",
               f"demonstrator {self.demonstrator!r} looks ahead on the CuriosityEnv: it needs env='curiosity'")
         check(isinstance(self.teacher_max_stays, int) and self.teacher_max_stays >= 0,
               f"teacher_max_stays must be a non-negative integer, got {self.teacher_max_stays!r}")

@@ -61,6 +61,8 @@ def demonstrator_name(config: dict) -> str:
     """Who played a run's demonstrations, in words for its card."""
     if config.get("demonstrator", "heuristic") == "heuristic":
         return "heuristic"
+    if config["demonstrator"] == "priced":
+        return "heuristic priced at the episode's w_n (asks again after 2 + round(w_n / 0.075) moves)"
     cap = config.get("teacher_max_stays", 0)
     capped = "" if not cap else f" (at most {cap} stay{'' if cap == 1 else 's'} in a row)"
     return f"teacher{capped} for {config.get('handover_s', 60.0):g} s, then heuristic"

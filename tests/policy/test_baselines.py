@@ -44,3 +44,13 @@ def test_platform_settings():
     import pytest
     with pytest.raises(ValueError, match="platform 'C'"):
         make_policy("heuristic", platform="C")
+
+
+def test_the_priced_heuristic_spaces_its_refresh_by_w_n():
+    import pytest
+    assert [HeuristicConfig.priced("A", w).refresh_moves for w in (0.0, 0.1, 0.3, 0.45, 0.6, 1.0)] == [2, 3, 6, 8, 10, 15]
+    assert HeuristicConfig.priced("A", 0.0) == HeuristicConfig.for_platform("A")      # w_n 0: the heuristic itself
+    assert HeuristicConfig.priced("B", 0.3).max_stays == 1                              # the rest stays B's
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="w_n must lie in"):
+            HeuristicConfig.priced("A", bad)

@@ -149,3 +149,35 @@ def test_a_handover_actor_demonstrates_the_teachers_first_seconds_and_resumes_ex
         _cfg(demonstrator="teacher")
     with pytest.raises(ValueError, match="needs env='curiosity'"):
         _cfg(demonstrator="handover", env="debug")
+
+
+def test_a_priced_demonstrator_plays_each_episode_at_its_w_n_and_resumes_so():
+    """demonstrator "priced": each episode's heuristic asks again after 2 + round(w_n / 0.075)
+    moves at that episode's w_n, and an actor restored mid-episode on a fresh env prices its
+    demonstrator as the original did (its replay of the demonstrations would not hold otherwise)."""
+    from policy.baselines import HeuristicConfig
+    cfg = _cfg(demonstrator="priced", wn_range=(0.0, 0.6), max_episode_steps=8)
+    original = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=8, prefetch=False)))
+    restored = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=8, prefetch=False)))
+    try:
+        priced = []
+        for _ in range(4):                                                  # four episodes
+            original.step(eps=0.0, demo_prob=1.0)
+            priced.append((original.ep["wn"], original.demonstrator.cfg.refresh_moves))
+            while original.ep is not None and len(original.ep["actions"]) < 8:
+                original.step(eps=0.0, demo_prob=1.0)
+            if original.ep is not None:
+                original.step(eps=0.0, demo_prob=1.0)
+        assert all(refresh == 2 + round(wn / 0.075) for wn, refresh in priced)
+        assert len({refresh for _, refresh in priced}) > 1, priced
+        _play(original, 3)
+        assert original.ep is not None and original.ep["actions"]
+        restored.load_state_dict(original.state_dict())
+        assert restored.demonstrator.cfg == HeuristicConfig.priced("A", original.ep["wn"]) == original.demonstrator.cfg
+        restored.net.load_state_dict(original.net.state_dict())
+        a, b = _play(original, 6), _play(restored, 6)
+        assert original.ep is None or original.ep["actions"] == restored.ep["actions"]
+        assert a[1] == b[1]
+    finally:
+        original.close()
+        restored.close()

@@ -149,3 +149,10 @@ def test_the_card_names_the_demonstrator_a_run_used():
     capped = TrainConfig(demonstrator="handover", teacher_max_stays=1).to_dict()
     assert provenance(capped)["demonstrator"] == "teacher (at most 1 stay in a row) for 60 s, then heuristic"
     assert provenance({**handover, "demo_fraction": 0.0, "demo_fraction_final": 0.0})["demonstrator"] is None
+
+
+def test_the_card_names_a_priced_demonstrator():
+    from policy.train.config import TrainConfig
+    from policy.train.export import provenance
+    assert provenance(TrainConfig(demonstrator="priced").to_dict())["demonstrator"] == (
+        "heuristic priced at the episode's w_n (asks again after 2 + round(w_n / 0.075) moves)")
