@@ -76,9 +76,10 @@ class FlightCheckConfig:
 
 def flyable_rows() -> tuple[str, ...]:
     """Row keys the flight check can fly: every row of :data:`policy.evaluate.ROWS` but the conditioned
-    agent's and the oracle's (the privileged teacher looks ahead on the simulation; it cannot fly)."""
+    agent's, the oracle's (the privileged teacher looks ahead on the simulation; it cannot fly) and the
+    priced heuristic's (the daemon runs no w_n)."""
     from policy.evaluate import ROWS
-    return tuple(r.key for r in ROWS if r.policy not in ("A_cond", "oracle"))
+    return tuple(r.key for r in ROWS if r.policy not in ("A_cond", "oracle", "priced"))
 
 
 # ----------------------------------------------------------------------------- the plan (pure)

@@ -136,14 +136,14 @@ class HeuristicPolicy:
         return action
 
 
-BASELINES = ("random", "heuristic", "oracle")
+BASELINES = ("random", "heuristic", "priced", "oracle")
 """The policies :func:`make_policy` knows by name (anything else is an agent checkpoint's path)."""
 
 
 def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None = None,
                 epsilon: float | None = None, env=None, **heuristic):
     """``random``, ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``),
-    ``oracle`` (the privileged teacher, :mod:`policy.teacher`: sim only, it needs ``env``, the
+    ``priced`` (the heuristic priced at ``w_n``, :meth:`HeuristicConfig.priced`; None = 0), ``oracle`` (the privileged teacher, :mod:`policy.teacher`: sim only, it needs ``env``, the
     CuriosityEnv it will play), or the path of an agent checkpoint (:mod:`policy.agent`: LSTM
     state carried; a w_n-conditioned agent runs at ``w_n``, None = its card's; ε-greedy at
     ``epsilon``, None = its card's ``act_epsilon``)."""
@@ -151,6 +151,8 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
         return RandomPolicy(seed)
     if spec == "heuristic":
         return HeuristicPolicy(dataclasses.replace(HeuristicConfig.for_platform(platform), **heuristic))
+    if spec == "priced":
+        return HeuristicPolicy(dataclasses.replace(HeuristicConfig.priced(platform, w_n or 0.0), **heuristic))
     if spec == "oracle":
         if env is None:
             raise ValueError("the oracle (privileged teacher) looks ahead on the env it plays: "
@@ -161,6 +163,6 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
 
     from policy.agent import AgentPolicy
     if not Path(spec).exists():
-        raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic', 'oracle' or the path of an agent "
+        raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic', 'priced', 'oracle' or the path of an agent "
                          "checkpoint")
     return AgentPolicy.from_checkpoint(spec, w_n, epsilon)

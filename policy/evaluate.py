@@ -54,7 +54,7 @@ class Row:
     label: str
     """The paper's wording where the paper has the row."""
     policy: str
-    """"random", "heuristic", or a key of :data:`AGENT_FILES`."""
+    """"random", "heuristic", "priced", "oracle", or a key of :data:`AGENT_FILES`."""
     platform: str
     w_n: float = 0.0
     """The reward's w_n; the w_n the conditioned agent is run at (a separately trained agent has its own)."""
@@ -80,10 +80,14 @@ ROWS = (
     Row("agent_A_cond_wn0_on_A", "Conditioned agent A, w_n = 0", "A_cond", "A", 0.0),
     Row("agent_A_cond_wn0.3_on_A", "Conditioned agent A, w_n = 0.3", "A_cond", "A", 0.3),
     Row("agent_A_cond_wn0.6_on_A", "Conditioned agent A, w_n = 0.6", "A_cond", "A", 0.6),
+    Row("priced_wn0.3_A", "Heuristic priced at w_n = 0.3", "priced", "A", 0.3),
+    Row("priced_wn0.6_A", "Heuristic priced at w_n = 0.6", "priced", "A", 0.6),
 )
 """Every strategy evaluated. Table 2's "Agent A, w_n = 0" is the row ``agent_A_on_A`` (the same
 episodes). The oracle rows are the privileged teacher (:mod:`policy.teacher`: a lookahead on the
-simulation that reads true AP), a ceiling beside the agents, never a strategy that could fly."""
+simulation that reads true AP), a ceiling beside the agents, never a strategy that could fly. The
+priced rows are the heuristic that demonstrates to the w_n > 0 agents, at their w_n
+(``HeuristicConfig.priced``)."""
 ROW_BY_KEY = {r.key: r for r in ROWS}
 
 
@@ -187,7 +191,8 @@ def init_worker() -> None:
 def _policy(ident: dict, agent_path: str | None, agent_blob: bytes | None, env=None):
     from policy.baselines import make_policy
     if ident["agent_sha256"] is None:         # a baseline, or the oracle (which looks ahead on ``env``)
-        return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"], env=env)
+        return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"], w_n=ident["w_n"],
+                           env=env)
     epsilon = ident.get("agent_epsilon") or 0.0     # explicit: a Ray task carries the file, not its card
     key = (ident["agent_sha256"], ident["w_n"], epsilon)
     if key not in _AGENTS:

@@ -59,6 +59,8 @@ TABLES = {
                 ("Conditioned agent A, w_n = 0 (ours)", "agent_A_cond_wn0_on_A"),
                 ("Conditioned agent A, w_n = 0.3 (ours)", "agent_A_cond_wn0.3_on_A"),
                 ("Conditioned agent A, w_n = 0.6 (ours)", "agent_A_cond_wn0.6_on_A"),
+                ("Heuristic priced at w_n = 0.3 (ours)", "priced_wn0.3_A"),
+                ("Heuristic priced at w_n = 0.6 (ours)", "priced_wn0.6_A"),
                 ("oracle (privileged, sim only), w_n = 0 (ours)", "oracle_A")]),
 }
 SWEEP = {"separately trained": ("agent_A_on_A", "agent_A_wn0.3_on_A", "agent_A_wn0.6_on_A"),

@@ -54,3 +54,9 @@ def test_the_priced_heuristic_spaces_its_refresh_by_w_n():
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="w_n must lie in"):
             HeuristicConfig.priced("A", bad)
+
+
+def test_make_policy_prices_the_heuristic_at_its_w_n():
+    assert make_policy("priced", platform="A", w_n=0.3).cfg == HeuristicConfig.priced("A", 0.3)
+    assert make_policy("priced", platform="B").cfg == HeuristicConfig.for_platform("B")       # no w_n: 0
+    assert make_policy("priced", platform="A", w_n=0.6, max_stays=0).cfg.max_stays == 0
