@@ -1,8 +1,9 @@
-"""Compare agent files with Random and the heuristic on VALIDATION seeds only (never evaluation
-seeds): the decision of which checkpoint of a run ships. Uses validation seeds after those a run
-picks its best.pt on (TrainConfig.eval_scenes = 4), so the choice is not scored on the scenes that
-made it. Prints one JSON line per policy: the paper's figures over the whole episode and its
-first minute (policy.metrics), means over the scenes.
+"""Compare agent files with Random and the heuristic (at w_n > 0 also the heuristic priced at w_n,
+their demonstrator) on VALIDATION seeds only (never evaluation seeds): the decision of which
+checkpoint of a run ships. Uses validation seeds after those a run picks its best.pt on
+(TrainConfig.eval_scenes), so the choice is not scored on the scenes that made it. Prints one JSON
+line per policy: the paper's figures over the whole episode and its first minute
+(policy.metrics), means over the scenes.
 
 Each line also has ``objective``: what the reward makes an agent trained at w_n maximise over an
 episode of fixed length, up to constants (policy.reward: w_p·10·ΔP − (1 − w_p)·w_n·clicks, the time
@@ -42,6 +43,8 @@ env = CuriosityEnv(EnvConfig(platform=platform, mode="eval", eval_seconds=second
 reward = RewardConfig(w_n=w_n)
 policies = {"random": make_policy("random", seed=0, platform=platform),
             "heuristic": make_policy("heuristic", seed=0, platform=platform)} if baselines else {}
+if baselines and w_n > 0:               # the demonstrator of the w_n > 0 agents, at this w_n
+    policies["priced"] = make_policy("priced", platform=platform, w_n=w_n)
 policies.update({path: AgentPolicy.from_checkpoint(path, w_n=w_n, epsilon=epsilon) for path in rest})
 for name, policy in policies.items():
     t0 = time.time()
