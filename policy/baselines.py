@@ -37,6 +37,10 @@ class RandomPolicy:
         return int(self.rng.integers(6))
 
 
+PRICED_WN_PER_MOVE = 0.075
+"""w_n per move added between the priced heuristic's refreshes (:meth:`HeuristicConfig.priced`)."""
+
+
 @dataclass
 class HeuristicConfig:
     confident: float = 0.6
@@ -74,7 +78,8 @@ class HeuristicConfig:
     @classmethod
     def priced(cls, platform: str, w_n: float) -> "HeuristicConfig":
         """``platform``'s settings with the refresh spaced out as clicks cost more:
-        ``refresh_moves = 2 + round(w_n / 0.075)`` (2 at w_n 0, 6 at 0.3, 10 at 0.6). The
+        ``refresh_moves`` grows from the platform's (2) by one move per :data:`PRICED_WN_PER_MOVE`
+        (0.075) of w_n: 2 at w_n 0, 6 at 0.3, 10 at 0.6. The
         demonstrator of the w_n > 0 and w_n-conditioned agents (``TrainConfig.demonstrator``
         "priced"), whose reward charges for every click.
 
@@ -87,7 +92,8 @@ class HeuristicConfig:
         minute pays for both (0.40x and 0.32x the heuristic's ITB_t)."""
         if not (math.isfinite(w_n) and 0.0 <= w_n <= 1.0):
             raise ValueError(f"w_n must lie in [0, 1], got {w_n!r}")
-        return dataclasses.replace(cls.for_platform(platform), refresh_moves=2 + round(w_n / 0.075))
+        base = cls.for_platform(platform)
+        return dataclasses.replace(base, refresh_moves=base.refresh_moves + round(w_n / PRICED_WN_PER_MOVE))
 
 
 class HeuristicPolicy:

@@ -62,7 +62,9 @@ def demonstrator_name(config: dict) -> str:
     if config.get("demonstrator", "heuristic") == "heuristic":
         return "heuristic"
     if config["demonstrator"] == "priced":
-        return "heuristic priced at the episode's w_n (asks again after 2 + round(w_n / 0.075) moves)"
+        from policy.baselines import PRICED_WN_PER_MOVE, HeuristicConfig
+        base = HeuristicConfig.for_platform(config.get("platform", "A")).refresh_moves
+        return f"heuristic priced at the episode's w_n (asks again after {base} + round(w_n / {PRICED_WN_PER_MOVE:g}) moves)"
     cap = config.get("teacher_max_stays", 0)
     capped = "" if not cap else f" (at most {cap} stay{'' if cap == 1 else 's'} in a row)"
     return f"teacher{capped} for {config.get('handover_s', 60.0):g} s, then heuristic"
