@@ -76,10 +76,11 @@ class FlightCheckConfig:
 
 def flyable_rows() -> tuple[str, ...]:
     """Row keys the flight check can fly: every row of :data:`policy.evaluate.ROWS` but the conditioned
-    agent's, the oracle's (the privileged teacher looks ahead on the simulation; it cannot fly) and the
-    priced heuristic's (the daemon runs no w_n)."""
+    agent's, the oracle's (the privileged teacher looks ahead on the simulation; it cannot fly), the
+    priced heuristic's (the daemon runs no w_n) and the stepping heuristic's (a demonstrator beside
+    the tables; the daemon flies the platform's own heuristic)."""
     from policy.evaluate import ROWS
-    return tuple(r.key for r in ROWS if r.policy not in ("A_cond", "oracle", "priced"))
+    return tuple(r.key for r in ROWS if r.policy not in ("A_cond", "oracle", "priced", "stepping"))
 
 
 # ----------------------------------------------------------------------------- the plan (pure)

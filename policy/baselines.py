@@ -39,6 +39,13 @@ class RandomPolicy:
 
 PRICED_WN_PER_MOVE = 0.075
 """w_n per move added between the priced heuristic's refreshes (:meth:`HeuristicConfig.priced`)."""
+STEPPING_ORBIT_STEPS = 2
+"""The "stepping" heuristic's ``orbit_steps``: a radial step after every 2 orbital steps, not 4.
+Measured on ten validation scenes (VAL_SEEDS[4:14], 300-s episodes,
+``scripts/validate_teacher.py A|B 4:14 300 heuristic heuristic:orbit_steps=2 heuristic:orbit_steps=3``):
+on A 2.25x the heuristic's first-minute ITB_t (wins 8 of 10) at 0.99x its 5-minute one, on B 1.53x
+(7 of 10) at 1.01x; 3 gave 1.41x / 0.96x and 1.10x / 0.99x. The demonstrator of the retrained
+w_n 0 agents (``TrainConfig.demo_orbit_steps``); the plain heuristic stays every table's baseline."""
 
 
 @dataclass
@@ -142,13 +149,14 @@ class HeuristicPolicy:
         return action
 
 
-BASELINES = ("random", "heuristic", "priced", "oracle")
+BASELINES = ("random", "heuristic", "stepping", "priced", "oracle")
 """The policies :func:`make_policy` knows by name (anything else is an agent checkpoint's path)."""
 
 
 def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None = None,
                 epsilon: float | None = None, env=None, **heuristic):
     """``random``, ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``),
+    ``stepping`` (the same with :data:`STEPPING_ORBIT_STEPS`),
     ``priced`` (the heuristic priced at ``w_n``, :meth:`HeuristicConfig.priced`; None = 0), ``oracle`` (the privileged teacher, :mod:`policy.teacher`: sim only, it needs ``env``, the
     CuriosityEnv it will play), or the path of an agent checkpoint (:mod:`policy.agent`: LSTM
     state carried; a w_n-conditioned agent runs at ``w_n``, None = its card's; ε-greedy at
@@ -157,6 +165,9 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
         return RandomPolicy(seed)
     if spec == "heuristic":
         return HeuristicPolicy(dataclasses.replace(HeuristicConfig.for_platform(platform), **heuristic))
+    if spec == "stepping":
+        return HeuristicPolicy(dataclasses.replace(HeuristicConfig.for_platform(platform),
+                                                   **{"orbit_steps": STEPPING_ORBIT_STEPS, **heuristic}))
     if spec == "priced":
         return HeuristicPolicy(dataclasses.replace(HeuristicConfig.priced(platform, w_n or 0.0), **heuristic))
     if spec == "oracle":
@@ -169,6 +180,6 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
 
     from policy.agent import AgentPolicy
     if not Path(spec).exists():
-        raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic', 'priced', 'oracle' or the path of an agent "
+        raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic', 'stepping', 'priced', 'oracle' or the path of an agent "
                          "checkpoint")
     return AgentPolicy.from_checkpoint(spec, w_n, epsilon)

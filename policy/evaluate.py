@@ -54,7 +54,7 @@ class Row:
     label: str
     """The paper's wording where the paper has the row."""
     policy: str
-    """"random", "heuristic", "priced", "oracle", or a key of :data:`AGENT_FILES`."""
+    """"random", "heuristic", "stepping", "priced", "oracle", or a key of :data:`AGENT_FILES`."""
     platform: str
     w_n: float = 0.0
     """The reward's w_n; the w_n the conditioned agent is run at (a separately trained agent has its own)."""
@@ -70,11 +70,13 @@ ROWS = (
     Row("random_A", "Random w/ A's params", "random", "A"),
     Row("heuristic_A", "Heuristic w/ A's params", "heuristic", "A"),
     Row("oracle_A", "oracle (privileged, sim only) w/ A's params", "oracle", "A"),
+    Row("stepping_A", "Heuristic stepping inward sooner w/ A's params", "stepping", "A"),
     Row("agent_B_on_B", "Agent B", "B", "B"),
     Row("agent_A_on_B", "Agent A w/ B's params", "A", "B"),
     Row("random_B", "Random w/ B's params", "random", "B"),
     Row("heuristic_B", "Heuristic w/ B's params", "heuristic", "B"),
     Row("oracle_B", "oracle (privileged, sim only) w/ B's params", "oracle", "B"),
+    Row("stepping_B", "Heuristic stepping inward sooner w/ B's params", "stepping", "B"),
     Row("agent_A_wn0.3_on_A", "Agent A, w_n = 0.3", "A_wn0.3", "A", 0.3),
     Row("agent_A_wn0.6_on_A", "Agent A, w_n = 0.6", "A_wn0.6", "A", 0.6),
     Row("agent_A_cond_wn0_on_A", "Conditioned agent A, w_n = 0", "A_cond", "A", 0.0),
@@ -87,7 +89,8 @@ ROWS = (
 episodes). The oracle rows are the privileged teacher (:mod:`policy.teacher`: a lookahead on the
 simulation that reads true AP), a ceiling beside the agents, never a strategy that could fly. The
 priced rows are the heuristic that demonstrates to the w_n > 0 agents, at their w_n
-(``HeuristicConfig.priced``)."""
+(``HeuristicConfig.priced``); the stepping rows the heuristic with a radial step after every 2
+orbital steps (``policy.baselines.STEPPING_ORBIT_STEPS``), the w_n 0 agents' demonstrator."""
 ROW_BY_KEY = {r.key: r for r in ROWS}
 
 

@@ -30,6 +30,8 @@ runs them in worker processes with the same results.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -72,9 +74,16 @@ def view_key(info: dict):
         return None
 
 
+def demonstrator_settings(cfg: TrainConfig, wn: float) -> HeuristicConfig:
+    """The demonstrating heuristic's settings in an episode at ``wn``: the platform's, priced at
+    ``wn`` for a "priced" demonstrator, with ``cfg.demo_orbit_steps`` where it is set."""
+    base = HeuristicConfig.priced(cfg.platform, wn) if cfg.demonstrator == "priced" else HeuristicConfig.for_platform(cfg.platform)
+    return dataclasses.replace(base, orbit_steps=cfg.demo_orbit_steps) if cfg.demo_orbit_steps else base
+
+
 def make_demonstrator(cfg: TrainConfig, env):
     """The policy that plays an actor's demonstration episodes on ``env`` (``cfg.demonstrator``)."""
-    heuristic = HeuristicPolicy(HeuristicConfig.for_platform(cfg.platform))
+    heuristic = HeuristicPolicy(demonstrator_settings(cfg, cfg.w_n))
     if cfg.demonstrator in ("heuristic", "priced"):      # "priced": Actor._price_demonstrator sets its w_n's
         return heuristic
     from policy.teacher import HandoverPolicy, TeacherConfig
@@ -154,7 +163,7 @@ class Actor:
     def _price_demonstrator(self, wn: float) -> None:
         """A "priced" demonstrator plays each episode with its w_n's settings."""
         if self.cfg.demonstrator == "priced":
-            self.demonstrator.cfg = HeuristicConfig.priced(self.cfg.platform, wn)
+            self.demonstrator.cfg = demonstrator_settings(self.cfg, wn)
 
     def _reward(self, action: int, reward: float, info: dict) -> float:
         """The env's reward, or, for the conditioned agent, the same step at the episode's w_n."""

@@ -119,6 +119,12 @@ class TrainConfig:
     ITB_t and 0.99× its 5-minute one). Its demonstrations are stored and weighed as the heuristic's.
     Two runs with it learned only its most frequent action, to stay or (capped) to ask, and were
     stopped: no shipped agent used it (docs/AGENTS.md, "A handover demonstrator")."""
+    demo_orbit_steps: int = 0
+    """The demonstrating heuristic's ``HeuristicConfig.orbit_steps`` (a radial step after this many
+    orbital steps), in "heuristic", "priced" and "handover" demonstrations alike; 0: the platform's
+    (4). Ours: on ten validation scenes (VAL_SEEDS[4:14], 300-s episodes) 2 gives the heuristic
+    2.25x its first-minute ITB_t on platform A and 1.53x on B at 0.99x and 1.01x its 5-minute one
+    (docs/AGENTS.md, "A demonstrator that steps inward sooner")."""
     teacher_max_stays: int = 0
     """The teacher's ``TeacherConfig.max_stays`` in a "handover" demonstration (0: no cap)."""
     handover_s: float = 60.0
@@ -227,6 +233,8 @@ class TrainConfig:
         check(self.demonstrator in DEMONSTRATORS, f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
         check(self.demonstrator in ("heuristic", "priced") or self.env == "curiosity",
               f"demonstrator {self.demonstrator!r} looks ahead on the CuriosityEnv: it needs env='curiosity'")
+        check(isinstance(self.demo_orbit_steps, int) and self.demo_orbit_steps >= 0,
+              f"demo_orbit_steps must be a non-negative integer (0: the platform's), got {self.demo_orbit_steps!r}")
         check(isinstance(self.teacher_max_stays, int) and self.teacher_max_stays >= 0,
               f"teacher_max_stays must be a non-negative integer, got {self.teacher_max_stays!r}")
         check(math.isfinite(self.handover_s) and self.handover_s >= 0,

@@ -59,15 +59,18 @@ def provenance(config: dict) -> dict:
 
 def demonstrator_name(config: dict) -> str:
     """Who played a run's demonstrations, in words for its card."""
+    orbit = config.get("demo_orbit_steps", 0)
+    stepping = f", a radial step after every {orbit} orbital steps" if orbit else ""
     if config.get("demonstrator", "heuristic") == "heuristic":
-        return "heuristic"
+        return f"heuristic{stepping}"
     if config["demonstrator"] == "priced":
         from policy.baselines import PRICED_WN_PER_MOVE, HeuristicConfig
         base = HeuristicConfig.for_platform(config.get("platform", "A")).refresh_moves
-        return f"heuristic priced at the episode's w_n (asks again after {base} + round(w_n / {PRICED_WN_PER_MOVE:g}) moves)"
+        return (f"heuristic priced at the episode's w_n (asks again after {base} + round(w_n / {PRICED_WN_PER_MOVE:g}) "
+                f"moves){stepping}")
     cap = config.get("teacher_max_stays", 0)
     capped = "" if not cap else f" (at most {cap} stay{'' if cap == 1 else 's'} in a row)"
-    return f"teacher{capped} for {config.get('handover_s', 60.0):g} s, then heuristic"
+    return f"teacher{capped} for {config.get('handover_s', 60.0):g} s, then heuristic{stepping}"
 
 
 def export_agent(path: str | Path, net: RecurrentQNet, card: dict, half: bool = False) -> Path:

@@ -60,3 +60,14 @@ def test_make_policy_prices_the_heuristic_at_its_w_n():
     assert make_policy("priced", platform="A", w_n=0.3).cfg == HeuristicConfig.priced("A", 0.3)
     assert make_policy("priced", platform="B").cfg == HeuristicConfig.for_platform("B")       # no w_n: 0
     assert make_policy("priced", platform="A", w_n=0.6, max_stays=0).cfg.max_stays == 0
+
+
+def test_the_stepping_heuristic_is_the_platform_s_with_a_radial_step_every_third_move():
+    import dataclasses
+    from flight.timing import BACKWARD, FORWARD
+    for platform in ("A", "B"):
+        stepping = make_policy("stepping", platform=platform)
+        assert stepping.cfg == dataclasses.replace(HeuristicConfig.for_platform(platform), orbit_steps=2)
+        moves = [stepping._move(np.array([0.0, 0.5])) for _ in range(9)]
+        assert [i for i, m in enumerate(moves) if m in (FORWARD, BACKWARD)] == [2, 5, 8]
+    assert make_policy("stepping", platform="A", orbit_steps=3).cfg.orbit_steps == 3      # settings still override

@@ -147,6 +147,7 @@ def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path,
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     table1, table2 = (out / "table1.md").read_text(), (out / "table2.md").read_text()
     assert "| Agent A | " in table1 and "2.23e-3" in table1 and "Heuristic w/ B's params" in table1
+    assert "| Heuristic stepping inward sooner w/ A's params (ours) | " in table1 and "stepping inward sooner w/ B's" in table1
     assert "| Agent A, w_n = 0.6 | not shipped | 2.04e-3 |" in table2
     assert "| Heuristic priced at w_n = 0.3 (ours) | " in table2 and "| Heuristic priced at w_n = 0.6 (ours) | " in table2
     assert "| Conditioned agent A, w_n = 0.3 (ours) | " in table2 and table2.count("not shipped") == 4

@@ -181,3 +181,34 @@ def test_a_priced_demonstrator_plays_each_episode_at_its_w_n_and_resumes_so():
     finally:
         original.close()
         restored.close()
+
+
+def test_a_demonstrator_that_steps_inward_sooner_keeps_it_when_priced_and_restored():
+    """demo_orbit_steps: the demonstrating heuristic takes a radial step after that many orbital
+    steps, in a plain and a priced demonstration alike, each episode and after a restore (a
+    pricing that rebuilt the platform's settings would put its 4 back)."""
+    import dataclasses
+    from policy.baselines import HeuristicConfig
+    plain = Actor(_cfg(demo_orbit_steps=2), 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=8, prefetch=False)))
+    try:
+        assert plain.demonstrator.cfg == dataclasses.replace(HeuristicConfig.for_platform("A"), orbit_steps=2)
+    finally:
+        plain.close()
+    cfg = _cfg(demonstrator="priced", demo_orbit_steps=2, wn_range=(0.0, 0.6), max_episode_steps=8)
+    original = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=8, prefetch=False)))
+    restored = Actor(cfg, 0, env=CuriosityEnv(EnvConfig(n_train_scenes=1, max_steps=8, prefetch=False)))
+    try:
+        for _ in range(3):
+            original.step(eps=0.0, demo_prob=1.0)
+            wn = original.ep["wn"]
+            assert original.demonstrator.cfg == dataclasses.replace(HeuristicConfig.priced("A", wn), orbit_steps=2)
+            while original.ep is not None and len(original.ep["actions"]) < 8:
+                original.step(eps=0.0, demo_prob=1.0)
+            if original.ep is not None:
+                original.step(eps=0.0, demo_prob=1.0)
+        _play(original, 3)
+        restored.load_state_dict(original.state_dict())
+        assert restored.demonstrator.cfg.orbit_steps == 2 == original.demonstrator.cfg.orbit_steps
+    finally:
+        original.close()
+        restored.close()

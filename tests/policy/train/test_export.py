@@ -156,3 +156,14 @@ def test_the_card_names_a_priced_demonstrator():
     from policy.train.export import provenance
     assert provenance(TrainConfig(demonstrator="priced").to_dict())["demonstrator"] == (
         "heuristic priced at the episode's w_n (asks again after 2 + round(w_n / 0.075) moves)")
+
+
+def test_the_card_names_a_demonstrator_that_steps_inward_sooner():
+    from policy.train.config import TrainConfig
+    from policy.train.export import provenance
+    assert provenance(TrainConfig(demo_orbit_steps=2).to_dict())["demonstrator"] == (
+        "heuristic, a radial step after every 2 orbital steps")
+    assert provenance(TrainConfig(demonstrator="priced", demo_orbit_steps=3).to_dict())["demonstrator"].endswith(
+        "moves), a radial step after every 3 orbital steps")
+    with pytest.raises(ValueError, match="demo_orbit_steps must be a non-negative integer"):
+        TrainConfig(demo_orbit_steps=-1)
