@@ -80,6 +80,11 @@ CLAIMS = (
         ("Agent B / oracle, platform B", "agent_B_on_B", "oracle_B", ("itb_t_1min", "itb_t_5min")),
         ("oracle / heuristic, platform A", "oracle_A", "heuristic_A", ("itb_t_1min", "itb_t_5min")),
         ("oracle / heuristic, platform B", "oracle_B", "heuristic_B", ("itb_t_1min", "itb_t_5min")))),
+    ("The agents against the stepping heuristic, the w_n 0 agents' demonstrator (ours)", (
+        ("Agent A / stepping heuristic, platform A", "agent_A_on_A", "stepping_A", ("itb_t_1min", "itb_t_5min")),
+        ("Agent B / stepping heuristic, platform B", "agent_B_on_B", "stepping_B", ("itb_t_1min", "itb_t_5min")),
+        ("stepping heuristic / heuristic, platform A", "stepping_A", "heuristic_A", ("itb_t_1min", "itb_t_5min")),
+        ("stepping heuristic / heuristic, platform B", "stepping_B", "heuristic_B", ("itb_t_1min", "itb_t_5min")))),
     ("2. An agent trained for its own platform beats one trained for the other", (
         ("Agent A / Agent B, platform A", "agent_A_on_A", "agent_B_on_A", ("itb_t_1min", "itb_t_5min")),
         ("Agent B / Agent A, platform B", "agent_B_on_B", "agent_A_on_B", ("itb_t_1min", "itb_t_5min")))),

@@ -155,7 +155,8 @@ def test_evaluate_five_scenes_writes_tables_figures_traces_and_resumes(tmp_path,
     assert "| Agent A w_n 0.6 / w_n 0 | not run | 8.02× | not run | 0.91× |" in claims     # not shipped
     rows = json.loads((out / "summary.json").read_text())["rows"]
     for label, num, den in (("Agent A / Random, platform A", "agent_A_on_A", "random_A"),
-                            ("Agent B / heuristic, platform B (ours)", "agent_B_on_B", "heuristic_B")):
+                            ("Agent B / heuristic, platform B (ours)", "agent_B_on_B", "heuristic_B"),
+                            ("stepping heuristic / heuristic, platform A", "stepping_A", "heuristic_A")):
         ratio = rows[num]["itb_t_1min"]["mean"] / rows[den]["itb_t_1min"]["mean"]    # the tables' means
         line = next(x for x in claims.splitlines() if x.startswith(f"| {label} | "))
         assert line.split(" | ")[1].startswith(f"{ratio:.2f}× [" if math.isfinite(ratio) else "n/a"), line
