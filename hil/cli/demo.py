@@ -7,7 +7,8 @@ from pathlib import Path
 
 from hil.cli import UsageError
 
-WHY_HEURISTIC = ("the daemon flies the heuristic: no trained agent beats it on validation scenes yet (docs/AGENTS.md); "
+WHY_HEURISTIC = ("the daemon flies the heuristic: no trained agent beats it on validation scenes yet over both the "
+                 "first minute and 5 minutes (Agent A leads its first minute and ties its 5: docs/AGENTS.md); "
                  "--policy policy/checkpoints/agent_A_wn0.pt flies Agent A")
 """The one line that says why the main job flies the hand-written policy (issue 22, item 5)."""
 
