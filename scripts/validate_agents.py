@@ -1,5 +1,5 @@
 """Compare agent files with Random and the heuristic (at w_n > 0 also the heuristic priced at w_n,
-their demonstrator; at w_n 0 the stepping heuristic, the retrained w_n 0 agents') on VALIDATION seeds only (never evaluation seeds): the decision of which
+their demonstrator, plain and stepping inward sooner; at w_n 0 the stepping heuristic, the retrained w_n 0 agents') on VALIDATION seeds only (never evaluation seeds): the decision of which
 checkpoint of a run ships. Uses validation seeds after those a run picks its best.pt on
 (TrainConfig.eval_scenes), so the choice is not scored on the scenes that made it. Prints one JSON
 line per policy: the paper's figures over the whole episode and its first minute
@@ -19,7 +19,7 @@ import time
 
 from perception.world import seeds
 from policy.agent import AgentPolicy
-from policy.baselines import make_policy
+from policy.baselines import STEPPING_ORBIT_STEPS, make_policy
 from policy.env import CuriosityEnv, EnvConfig
 from policy.reward import RewardConfig
 from policy.rollout import run_episode
@@ -45,6 +45,7 @@ policies = {"random": make_policy("random", seed=0, platform=platform),
             "heuristic": make_policy("heuristic", seed=0, platform=platform)} if baselines else {}
 if baselines and w_n > 0:               # the demonstrator of the w_n > 0 agents, at this w_n
     policies["priced"] = make_policy("priced", platform=platform, w_n=w_n)
+    policies["priced_stepping"] = make_policy("priced", platform=platform, w_n=w_n, orbit_steps=STEPPING_ORBIT_STEPS)
 elif baselines:                         # the w_n 0 agents' demonstrator (TrainConfig.demo_orbit_steps)
     policies["stepping"] = make_policy("stepping", platform=platform)
 policies.update({path: AgentPolicy.from_checkpoint(path, w_n=w_n, epsilon=epsilon) for path in rest})

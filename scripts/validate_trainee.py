@@ -3,7 +3,8 @@
     MUJOCO_GL=egl .venv/bin/python scripts/validate_trainee.py [--scenes 20] [--seconds 300] \
         [--setting 0:3 --setting 0.85:7 ...] [--platform A --platform B] [--policy random ...]
 
-For each trainee setting ``EMA_DECAY:REPLAY_SIZE`` (TraineeConfig.ema_decay, replay_size), each
+For each trainee setting, ``EMA_DECAY:REPLAY_SIZE`` (TraineeConfig.ema_decay, replay_size) or
+``FIELD=VALUE[,FIELD=VALUE...]`` over TraineeConfig's number and word fields (e.g. ``lr=0.02,replay_size=11``), each
 platform and each policy (Random, the heuristic), plays evaluation-mode episodes (AP over the 180
 views) on the first N validation seeds and prints one JSON line: the mean ITB_t over the whole
 episode (``itb_t``, over --seconds) and over the first minute, ITB_u, clicks, and the median P_0, P at 20 s and the final P.
@@ -19,12 +20,25 @@ import sys
 import time
 
 
-def _setting(text: str) -> tuple[float, int]:
+def _setting(text: str) -> dict:
+    """``D:R`` or ``FIELD=VALUE,...`` as the TraineeConfig fields it changes."""
+    from perception.trainee_config import TraineeConfig
     try:
-        decay, replay = text.split(":")
-        return float(decay), int(replay)
+        if "=" not in text:
+            decay, replay = text.split(":")
+            return {"ema_decay": float(decay), "replay_size": int(replay)}
+        fields = {f.name: f for f in dataclasses.fields(TraineeConfig)}
+        out = {}
+        for item in text.split(","):
+            key, value = item.split("=")
+            default = getattr(TraineeConfig(), key) if key in fields else None
+            if key not in fields or not isinstance(default, (int, float, str, type(None))) or isinstance(default, bool):
+                raise argparse.ArgumentTypeError(f"--setting: {key!r} is not a number or word of TraineeConfig")
+            out[key] = value if isinstance(default, str) else int(value) if isinstance(default, int) else float(value)
+        return out
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--setting takes EMA_DECAY:REPLAY_SIZE (e.g. 0.85:7), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"--setting takes EMA_DECAY:REPLAY_SIZE (e.g. 0.85:7) or FIELD=VALUE,... (e.g. lr=0.02), got {text!r}")
 
 
 def main(argv: list[str]) -> int:
@@ -32,7 +46,7 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--scenes", type=int, default=20, help="the first N validation seeds (default 20)")
     parser.add_argument("--seconds", type=float, default=300.0, help="elapsed time per episode (default 300)")
     parser.add_argument("--setting", type=_setting, action="append", default=None,
-                        help="EMA_DECAY:REPLAY_SIZE, repeatable (default: 0:3 0.8:7 0.85:7 0.9:7)")
+                        help="EMA_DECAY:REPLAY_SIZE or FIELD=VALUE,..., repeatable (default: 0:3 0.8:7 0.85:7 0.9:7)")
     parser.add_argument("--platform", action="append", choices=("A", "B"), default=None, help="default: A and B")
     parser.add_argument("--policy", action="append", choices=("random", "heuristic"), default=None,
                         help="default: random and heuristic")
@@ -43,17 +57,18 @@ def main(argv: list[str]) -> int:
     from policy.rollout import RolloutConfig, run_rollout
 
     val = tuple(int(s) for s in seeds.VAL_SEEDS[:args.scenes])
-    for decay, replay in args.setting or [(0.0, 3), (0.8, 7), (0.85, 7), (0.9, 7)]:
+    for setting in args.setting or [_setting(t) for t in ("0:3", "0.8:7", "0.85:7", "0.9:7")]:
         for platform in args.platform or ["A", "B"]:
             base = EnvConfig(platform=platform, mode="eval", eval_seconds=args.seconds, eval_seeds=val)
-            trainee = dataclasses.replace(base.trainee_config, ema_decay=decay, replay_size=replay)
+            trainee = dataclasses.replace(base.trainee_config, **setting)
             env = CuriosityEnv(dataclasses.replace(base, trainee_config=trainee))
             try:
                 for policy in args.policy or ["random", "heuristic"]:
                     t0 = time.monotonic()
                     s = run_rollout(RolloutConfig(policy=policy, platform=platform, seeds=val, seconds=args.seconds,
                                                   progress=False), env)
-                    print(json.dumps({"ema_decay": decay, "replay_size": replay, "platform": platform,
+                    print(json.dumps({"ema_decay": trainee.ema_decay, "replay_size": trainee.replay_size, "setting": setting,
+                                      "platform": platform,
                                       "policy": policy, "scenes": len(val),
                                       "itb_t": round(s["itb_t_5min"], 6), "itb_u": round(s["itb_u_5min"], 6),
                                       **{k: round(s[k], 6) for k in ("itb_t_1min", "clicks", "p0_median", "p_20s_median",
