@@ -41,6 +41,36 @@ def _setting(text: str) -> dict:
             f"--setting takes EMA_DECAY:REPLAY_SIZE (e.g. 0.85:7) or FIELD=VALUE,... (e.g. lr=0.02), got {text!r}")
 
 
+def play(setting: dict, platforms, policies, scenes: int, seconds: float, prepare=None, label=None) -> None:
+    """Play ``policies`` on the first ``scenes`` validation seeds of each platform with the trainee
+    changed by ``setting`` (TraineeConfig fields), printing one JSON line each; ``prepare(env)``
+    may change the env's trainee first (scripts/probe_context_sync.py), ``label`` is added to the line."""
+    from perception.world import seeds
+    from policy.env import CuriosityEnv, EnvConfig
+    from policy.rollout import RolloutConfig, run_rollout
+
+    val = tuple(int(s) for s in seeds.VAL_SEEDS[:scenes])
+    for platform in platforms:
+        base = EnvConfig(platform=platform, mode="eval", eval_seconds=seconds, eval_seeds=val)
+        trainee = dataclasses.replace(base.trainee_config, **setting)
+        env = CuriosityEnv(dataclasses.replace(base, trainee_config=trainee))
+        if prepare is not None:
+            prepare(env)
+        try:
+            for policy in policies:
+                t0 = time.monotonic()
+                s = run_rollout(RolloutConfig(policy=policy, platform=platform, seeds=val, seconds=seconds,
+                                              progress=False), env)
+                print(json.dumps({**(label or {}), "ema_decay": trainee.ema_decay, "replay_size": trainee.replay_size,
+                                  "setting": setting, "platform": platform, "policy": policy, "scenes": len(val),
+                                  "itb_t": round(s["itb_t_5min"], 6), "itb_u": round(s["itb_u_5min"], 6),
+                                  **{k: round(s[k], 6) for k in ("itb_t_1min", "clicks", "p0_median", "p_20s_median",
+                                                                 "p_final", "p_final_median")},
+                                  "wall_s": round(time.monotonic() - t0, 1)}), flush=True)
+        finally:
+            env.close()
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=20, help="the first N validation seeds (default 20)")
@@ -52,30 +82,8 @@ def main(argv: list[str]) -> int:
                         help="default: random and heuristic")
     args = parser.parse_args(argv)
 
-    from perception.world import seeds
-    from policy.env import CuriosityEnv, EnvConfig
-    from policy.rollout import RolloutConfig, run_rollout
-
-    val = tuple(int(s) for s in seeds.VAL_SEEDS[:args.scenes])
     for setting in args.setting or [_setting(t) for t in ("0:3", "0.8:7", "0.85:7", "0.9:7")]:
-        for platform in args.platform or ["A", "B"]:
-            base = EnvConfig(platform=platform, mode="eval", eval_seconds=args.seconds, eval_seeds=val)
-            trainee = dataclasses.replace(base.trainee_config, **setting)
-            env = CuriosityEnv(dataclasses.replace(base, trainee_config=trainee))
-            try:
-                for policy in args.policy or ["random", "heuristic"]:
-                    t0 = time.monotonic()
-                    s = run_rollout(RolloutConfig(policy=policy, platform=platform, seeds=val, seconds=args.seconds,
-                                                  progress=False), env)
-                    print(json.dumps({"ema_decay": trainee.ema_decay, "replay_size": trainee.replay_size, "setting": setting,
-                                      "platform": platform,
-                                      "policy": policy, "scenes": len(val),
-                                      "itb_t": round(s["itb_t_5min"], 6), "itb_u": round(s["itb_u_5min"], 6),
-                                      **{k: round(s[k], 6) for k in ("itb_t_1min", "clicks", "p0_median", "p_20s_median",
-                                                                     "p_final", "p_final_median")},
-                                      "wall_s": round(time.monotonic() - t0, 1)}), flush=True)
-            finally:
-                env.close()
+        play(setting, args.platform or ["A", "B"], args.policy or ["random", "heuristic"], args.scenes, args.seconds)
     return 0
 
 
