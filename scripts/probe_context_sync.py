@@ -6,10 +6,10 @@ the context block, so every AP pass recomputes it over every view (docs/BENCHMAR
 moves the heuristic's five minutes"). Here the fast weights train the whole head every round as
 there, but the *scored* head's context block follows the fast one only every K-th round (its
 average taken with ``1 - decay**K``, the same time constant), so between syncs the scored context
-output of a view can be reused. The per-cell layers are averaged every round as in the trainee.
+output of a view can be reused. The per-cell layers are averaged every round by the trainee's own round.
 
-This is a measurement, not the trainee: it patches one Trainee instance (``_train_step``'s
-averaging, ``detect_dense_cached``'s context block through a per-slot memo that ``copy_view``
+This is a measurement, not the trainee: it patches one Trainee instance (``_train_step`` wrapped to undo the context block's
+average between syncs, ``detect_dense_cached``'s context block through a per-slot memo that ``copy_view``
 invalidates). K = 1 is the whole head as shipped under "all".
 
     MUJOCO_GL=egl .venv/bin/python scripts/probe_context_sync.py [--scenes 20] [--k 1 --k 10 ...]
@@ -28,47 +28,36 @@ def patch(trainee, k: int) -> None:
     import numpy as np
     import torch
 
-    from perception.detector import decode_numpy, detection_loss
-    from perception.trainee import stack_targets, warmup_lr
+    from perception.detector import decode_numpy
 
     head, fast = trainee.head, trainee._fast_head
     assert fast is not head, "the probe needs ema_decay > 0 and online_layers 'all'"
     ctx_params = [(a, f) for (n, a), f in zip(head.named_parameters(), fast.parameters()) if n.startswith("ctx_")]
-    cell_params = [(a, f) for (n, a), f in zip(head.named_parameters(), fast.parameters()) if not n.startswith("ctx_")]
     decay = trainee.cfg.ema_decay
     state = {"version": 0}
     memo: dict = {}                                    # cache key -> (context [V, L, C], slot versions [V])
 
+    train_step_all = trainee._train_step
+
     def train_step(x, box):
-        from perception.detector import make_targets
-        item = (x, make_targets([box[None]], trainee.cfg.detector))
-        batch = [item]
-        if trainee._replay and trainee.cfg.replay_size:
-            n = min(trainee.cfg.replay_size, len(trainee._replay))
-            batch += [trainee._replay[i] for i in trainee._rng.choice(len(trainee._replay), size=n, replace=False)]
-        trainee.optimizer.zero_grad(set_to_none=True)
-        out = fast(torch.cat([f for f, _ in batch]))
-        loss_t = detection_loss(out, stack_targets([t for _, t in batch]), trainee.cfg.reg_weight, trainee.cfg.neg_weight)
-        loss_t.backward()
-        for group in trainee.optimizer.param_groups:
-            group["lr"] = warmup_lr(trainee.cfg.online_lr, trainee.cfg.warmup_rounds, trainee.rounds + 1)
-        trainee.optimizer.step()
+        """The trainee's own round, then its context block's average undone except every k-th round."""
+        kept = [avg.detach().clone() for avg, _ in ctx_params]
+        loss = train_step_all(x, box)              # steps the fast head and averages every parameter
         with torch.no_grad():
-            for avg, f in cell_params:
-                avg.lerp_(f, 1.0 - decay)
-            if (trainee.rounds + 1) % k == 0:
+            for (avg, _), old in zip(ctx_params, kept):
+                avg.copy_(old)
+            if trainee.rounds % k == 0:
                 for avg, f in ctx_params:
                     avg.lerp_(f, 1.0 - decay ** k)
                 state["version"] += 1
-        trainee._replay.append(item)
-        trainee.rounds += 1
-        return float(loss_t.detach())
+        return loss
 
     def context_of(cache, idx):
         key = (id(cache), cache.features.data_ptr(), tuple(cache.features.shape))
         if key not in memo:
             v = cache.features.shape[0]
-            memo.clear() if len(memo) > 8 else None
+            if len(memo) > 8:
+                memo.clear()
             memo[key] = [None, np.full(v, -1)]
         entry = memo[key]
         stale = idx[entry[1][idx] != state["version"]]

@@ -27,11 +27,11 @@ def _setting(text: str) -> dict:
         if "=" not in text:
             decay, replay = text.split(":")
             return {"ema_decay": float(decay), "replay_size": int(replay)}
-        fields = {f.name: f for f in dataclasses.fields(TraineeConfig)}
+        fields, defaults = {f.name for f in dataclasses.fields(TraineeConfig)}, TraineeConfig()
         out = {}
         for item in text.split(","):
             key, value = item.split("=")
-            default = getattr(TraineeConfig(), key) if key in fields else None
+            default = getattr(defaults, key, None)
             if key not in fields or not isinstance(default, (int, float, str, type(None))) or isinstance(default, bool):
                 raise argparse.ArgumentTypeError(f"--setting: {key!r} is not a number or word of TraineeConfig")
             out[key] = value if isinstance(default, str) else int(value) if isinstance(default, int) else float(value)
