@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-rounds", type=int, default=400, help="oracle rounds cap (default 400)")
     parser.add_argument("--repeats", type=int, default=30, help="timing repeats (default 30)")
     parser.add_argument("--weights", default=None, help="base weights file (default: the shipped one)")
-    parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's, 1e-2 for cells, 3e-3 for all)")
+    parser.add_argument("--lr", type=float, default=None, help="online learning rate (default: TraineeConfig's, 1e-2 for cells, 3e-3 for all, 6e-3 for all_synced)")
     parser.add_argument("--warmup-rounds", type=int, default=None,
                         help="rounds of linear lr warm-up after a reset (default: TraineeConfig's, 20)")
     parser.add_argument("--neg-weight", type=float, default=None,
@@ -54,9 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="earlier labelled views in each round's minibatch (default: TraineeConfig's, 7)")
     parser.add_argument("--stride", type=int, choices=(4, 8), default=None,
                         help="detector output stride (default 4; 8 needs --weights of a stride-8 base model)")
-    parser.add_argument("--online-layers", choices=("all", "cells"), default=None,
-                        help="head layers trained online: cells (the default: the context block frozen "
-                             "and cached per scene) or all (the whole head, through torch)")
+    parser.add_argument("--online-layers", choices=("all", "all_synced", "cells"), default=None,
+                        help="head layers trained online (default: TraineeConfig's): cells (the context block "
+                             "frozen and cached per scene), all (the whole head, through torch) or all_synced "
+                             "(the whole head in numpy, the scored context block synced every k rounds)")
+    parser.add_argument("--context-sync-rounds", type=int, default=None,
+                        help="with all_synced: rounds between syncs of the scored context block (default: TraineeConfig's, 10)")
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -112,7 +115,8 @@ def trainee_config(args: argparse.Namespace):
     cfg = TraineeConfig()
     fields = {"weights_path": str(args.weights) if args.weights else None, "lr": args.lr,
               "online_layers": args.online_layers, "warmup_rounds": args.warmup_rounds,
-              "neg_weight": args.neg_weight, "ema_decay": args.ema_decay, "replay_size": args.replay_size}
+              "neg_weight": args.neg_weight, "ema_decay": args.ema_decay, "replay_size": args.replay_size,
+              "context_sync_rounds": getattr(args, "context_sync_rounds", None)}
     cfg = dataclasses.replace(cfg, **{k: v for k, v in fields.items() if v is not None})
     if args.stride is not None:
         cfg = dataclasses.replace(cfg, detector=dataclasses.replace(cfg.detector, out_stride=args.stride))

@@ -61,6 +61,17 @@ def warmup_lr(lr: float, warmup_steps: int, step: int) -> float:
     return lr if warmup_steps <= 0 or step >= warmup_steps else lr * step / warmup_steps
 
 
+def adam_step(params: list[np.ndarray], grads: list[np.ndarray], m: list[np.ndarray], v: list[np.ndarray],
+              lr: float, step: int) -> None:
+    """Adam's step number ``step`` (1, 2, ...) of step size ``lr`` in place on ``params`` with their
+    moments ``m``, ``v`` (torch.optim.Adam's defaults and formula, :func:`perception.kernels.adam_update`)."""
+    step_size = lr / (1.0 - BETA1 ** step)
+    c2_sqrt = float(np.sqrt(1.0 - BETA2 ** step))
+    for p, g, mp, vp in zip(params, grads, m, v):
+        kernels.adam_update(p.reshape(-1), np.ascontiguousarray(g, dtype=np.float32).reshape(-1), mp.reshape(-1),
+                            vp.reshape(-1), step_size, c2_sqrt, BETA1, 1.0 - BETA1, BETA2, 1.0 - BETA2, EPS)
+
+
 @dataclass(frozen=True)
 class CellTargets:
     """One batch's training targets, in the flat cell layout of the online input ``[B·L, C]``."""
@@ -215,9 +226,10 @@ class CellHead:
         return h @ self.scored[1][1:].T + self.scored[2][1:]
 
     # ------------------------------------------------------------------------------- training
-    def loss_and_grads(self, x: np.ndarray, t: CellTargets) -> tuple[float, list[np.ndarray]]:
+    def loss_and_grads(self, x: np.ndarray, t: CellTargets, input_grad: bool = False):
         """The detection loss of the fast weights on cells ``x`` ``[N, C + 1]`` and its gradient
-        for each of :attr:`params`."""
+        for each of :attr:`params`; with ``input_grad`` also its gradient at ``x``'s first ``C``
+        columns ``[N, C]`` (what the context block learns from, :mod:`perception.contexthead`)."""
         w1, w2, b2 = self.params
         h = self.hidden(x, w1)
         neg_weight = self._negs(len(h)) if t.neg_weight is None else t.neg_weight * self.neg_weight
@@ -229,20 +241,23 @@ class CellHead:
         d_w2[0] = d_logit @ h
         d_w2[1:] = d_reg.T @ h[t.reg_rows]
         d_b2 = np.concatenate([[d_logit.sum()], d_reg.sum(axis=0)]).astype(np.float32)
-        return float(loss), [d_h.T @ x, d_w2, d_b2]
+        grads = [d_h.T @ x, d_w2, d_b2]
+        if input_grad:
+            return float(loss), grads, d_h @ w1[:, :-1]
+        return float(loss), grads
 
     def train_step(self, x: np.ndarray, t: CellTargets) -> float:
         """One Adam step on the loss over cells ``x`` ``[N, C + 1]``; returns the loss before the step."""
         loss, grads = self.loss_and_grads(x, t)
+        self.apply(grads)
+        return loss
+
+    def apply(self, grads: list[np.ndarray]) -> None:
+        """One Adam step of :attr:`params` along ``grads`` (:meth:`loss_and_grads`'), then the average."""
         self.steps += 1
-        step_size = warmup_lr(self.lr, self.warmup_steps, self.steps) / (1.0 - BETA1 ** self.steps)
-        c2_sqrt = float(np.sqrt(1.0 - BETA2 ** self.steps))
-        for p, g, m, v in zip(self.params, grads, self._m, self._v):
-            kernels.adam_update(p.reshape(-1), np.ascontiguousarray(g).reshape(-1), m.reshape(-1), v.reshape(-1),
-                                step_size, c2_sqrt, BETA1, 1.0 - BETA1, BETA2, 1.0 - BETA2, EPS)
+        adam_step(self.params, grads, self._m, self._v, warmup_lr(self.lr, self.warmup_steps, self.steps), self.steps)
         if self.params is not self.scored:           # the average follows: s ← s + (1 − decay)(p − s)
             for s, p in zip(self.scored, self.params):
                 s += np.float32(1.0 - self.ema_decay) * (p - s)
         self._hidden_w[:] = self.w1[:, :-1]          # the module sees the new scored weights
         self._hidden_b[:] = self.w1[:, -1]
-        return loss

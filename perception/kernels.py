@@ -333,3 +333,80 @@ def box_targets(x1: float, y1: float, x2: float, y2: float, g: int, stride: floa
             reg[k, 3] = np.float32(lh)
             k += 1
     return heat, cells, reg
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def depthwise_tap_grads(d_u: np.ndarray, f: np.ndarray, dilation: int) -> np.ndarray:
+    """The gradient of a depthwise 3 × 3 convolution's taps (dilation ``dilation``, zero padding of
+    the same width, torch's cross-correlation) from the gradient at its output ``d_u`` float32
+    ``[B, G, G, C]`` and its input ``f`` ``[B, G, G, C]``: ``[C, 9]``, tap ``3p + q`` summing
+    ``d_u[b, i, j, c] · f[b, i + (p − 1)d, j + (q − 1)d, c]`` over the cells where the shifted one
+    lies inside the map (:meth:`perception.contexthead.ContextBlock.backward`; torch's autograd is
+    the reference, ``tests/perception/test_contexthead.py``)."""
+    nb, g, _, c = d_u.shape
+    acc = np.zeros((9, c), np.float32)
+    for p in range(3):
+        di = (p - 1) * dilation
+        for q in range(3):
+            dj = (q - 1) * dilation
+            k = 3 * p + q
+            for b in range(nb):
+                for i in range(max(0, -di), min(g, g - di)):
+                    for j in range(max(0, -dj), min(g, g - dj)):
+                        for ch in range(c):
+                            acc[k, ch] += d_u[b, i, j, ch] * f[b, i + di, j + dj, ch]
+    return acc.T.copy()
+
+
+@njit(cache=True, fastmath=_REASSOC)
+def depthwise_conv(f: np.ndarray, taps: np.ndarray, bias: np.ndarray, dilation: int, out: np.ndarray) -> None:
+    """A depthwise 3 × 3 convolution of dilation ``dilation`` with zero padding of the same width
+    (torch's ``conv2d(..., groups=C)``, a cross-correlation) on ``f`` float32 ``[B, G, G, C]``
+    (channels last) with ``taps`` ``[C, 9]`` (tap ``3p + q`` reads ``f`` shifted by
+    ``((p − 1)d, (q − 1)d)``) and ``bias`` ``[C]``, into ``out`` ``[B, G, G, C]``. Each output
+    sums its taps in the same order whatever ``B``, so a view's result does not depend on the batch."""
+    nb, g, _, c = f.shape
+    tt = np.ascontiguousarray(taps.T)               # [9, C]: each tap's channels contiguous
+    acc = np.empty(c, np.float32)
+    for b in range(nb):
+        for i in range(g):
+            for j in range(g):
+                for ch in range(c):
+                    acc[ch] = bias[ch]
+                for p in range(3):
+                    ii = i + (p - 1) * dilation
+                    if 0 <= ii < g:
+                        for q in range(3):
+                            jj = j + (q - 1) * dilation
+                            if 0 <= jj < g:
+                                k = 3 * p + q
+                                for ch in range(c):
+                                    acc[ch] += tt[k, ch] * f[b, ii, jj, ch]
+                for ch in range(c):
+                    out[b, i, j, ch] = acc[ch]
+
+
+@njit(cache=True)
+def residual_relu(pre: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
+    """``out[:, :C] = max(pre + f, 0)`` and ``out[:, C] = 1`` for ``pre``, ``f`` float32 ``[N, C]``
+    and ``out`` ``[N, C + 1]``: the context block's residual and ReLU in the per-cell layers'
+    layout (:func:`perception.cellhead.with_ones`), in one pass."""
+    n, c = pre.shape
+    zero = np.float32(0.0)
+    for r in range(n):
+        for ch in range(c):
+            out[r, ch] = max(pre[r, ch] + f[r, ch], zero)
+        out[r, c] = np.float32(1.0)
+
+
+@njit(cache=True)
+def relu_grad(d_x: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The gradient at a ReLU's input from ``d_x`` ``[N, C]`` at its output ``x`` ``[N, ≥ C]``:
+    ``d_x`` where ``x > 0``, else 0."""
+    n, c = d_x.shape
+    g = np.empty((n, c), np.float32)
+    zero = np.float32(0.0)
+    for r in range(n):
+        for ch in range(c):
+            g[r, ch] = d_x[r, ch] if x[r, ch] > zero else zero
+    return g

@@ -56,9 +56,15 @@ weights and trains only the per-cell layers (``hidden``, ``out``). The context b
 then fixed per scene: :meth:`Trainee.prepare_views` computes it (``ViewCache.frozen``) and a round
 or an AP pass runs only the per-cell layers on it, in numpy with a hand-written gradient and Adam
 (:mod:`perception.cellhead`; the same arithmetic as torch's, about 3× faster on these shapes).
-``"all"`` trains the whole head through torch's autograd and Adam (the issue #3 setting). The
-plain path computes the same frozen output on its one frame, so the two paths stay bit-identical
-in either setting.
+``"all"`` trains the whole head through torch's autograd and Adam (the issue #3 setting).
+``"all_synced"`` (issue #21) trains the whole head every round as "all" does, in numpy
+(:mod:`perception.contexthead` for the context block, :mod:`perception.cellhead` for the rest),
+while the *scored* context block follows the fast one only every ``context_sync_rounds`` rounds.
+Its cache holds the backbone's output per cell (``ViewCache.cells``) and, per view, the scored
+context output (``ViewCache.frozen``, as "cells"' input) stamped with the scored block's version:
+a view's row is computed when it is read after a sync, and read in place until the next, so the
+AP pass costs what "cells"' does. The plain path computes the same rows on its one frame, so the
+two paths stay bit-identical in every setting.
 """
 from __future__ import annotations
 
@@ -66,17 +72,18 @@ import copy
 import functools
 import itertools
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from perception.cellhead import CellHead, CellTargets, warmup_lr, with_ones
+from perception.contexthead import ContextBlock
 from perception.detector import (Backbone, Head, decode_numpy, detection_loss, frames_to_tensor,
-                                 make_targets, peak_boxes, peak_cells)
+                                 make_targets, peak_boxes, peak_cells, to_cells)
 from perception.metrics import average_precision_dense
 from perception.threads import ThreadLimits
 from perception.trainee_config import TraineeConfig
+from perception.trainee_inputs import ViewCache, check_box, check_frame, stack_targets  # noqa: F401 (re-exported)
 from perception.weights import BASE_WEIGHTS, load_weights
 
 FEATURE_BATCH = 16
@@ -84,65 +91,25 @@ FEATURE_BATCH = 16
 to one frame at a time here, about 3× faster)."""
 
 
-@dataclass(frozen=True)
-class ViewCache:
-    """What the online layers need of a scene's views, made by :meth:`Trainee.prepare_views`.
-
-    It depends only on the frames and the frozen layers, not on training: keep it for a scene and
-    reuse it across episodes and ``reset()``.
-    """
-
-    owner_key: int
-    """The token of the trainee that made it, unique in the process (never reused, unlike
-    ``id()``): a cache from another trainee is refused."""
-    features: torch.Tensor | None = None
-    """With ``online_layers = "all"``: float32 ``[V, C, G, G]`` (channels-last in memory), the
-    frozen backbone's output. None with "cells"."""
-    frozen: np.ndarray | None = None
-    """With ``online_layers = "cells"``: float32 ``[V, L, C + 1]``, the frozen context block's
-    per-cell output with a column of ones (the learner's layout, :func:`perception.cellhead.with_ones`;
-    ≈ 15 MB for a scene's 180 views). None with "all"."""
-
-    @property
-    def n_views(self) -> int:
-        return int((self.features if self.frozen is None else self.frozen).shape[0])
-
-
-def check_frame(frame: np.ndarray, size: int, name: str = "frame") -> None:
-    if not isinstance(frame, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array, got {type(frame).__name__}")
-    if frame.dtype != np.uint8:
-        raise ValueError(f"{name} must be uint8 RGB, got dtype {frame.dtype}")
-    if frame.shape[-3:] != (size, size, 3):
-        raise ValueError(f"{name} must have shape [..., {size}, {size}, 3], got {frame.shape}")
-
-
-def check_box(box, size: int) -> np.ndarray:
-    """A box as float64 x1, y1, x2, y2 inside the ``size`` × ``size`` image, or ValueError."""
-    b = np.asarray(box, dtype=np.float64) if box is not None else None
-    if b is None or b.shape != (4,):
-        raise ValueError(f"box must be 4 numbers x1, y1, x2, y2 in pixels, got {box!r}")
-    if not np.isfinite(b).all():
-        raise ValueError(f"box is not finite (NaN means 'no subject': nothing to train on): {b.tolist()}")
-    if b[2] <= b[0] or b[3] <= b[1]:
-        raise ValueError(f"box has zero or negative area (need x2 > x1 and y2 > y1): {b.tolist()}")
-    if b[0] < 0 or b[1] < 0 or b[2] > size or b[3] > size:
-        raise ValueError(f"box lies outside the {size}×{size} image: {b.tolist()}")
-    return b
-
-
-def stack_targets(per_view: list[tuple]) -> tuple:
-    """One-view ``make_targets`` results → the batch's targets, equal to ``make_targets`` on all
-    the views' boxes at once (same rows in the same order), without redoing the Gaussians."""
-    if len(per_view) == 1:
-        return per_view[0]
-    heat, batch_idx, cell_idx, reg, n_obj, _ = zip(*per_view)
-    return (torch.cat(heat), torch.cat([torch.full_like(c, i) for i, c in enumerate(cell_idx)]),
-            torch.cat(cell_idx), torch.cat(reg), sum(n_obj), None)
-
-
 _OWNER_KEYS = itertools.count(1)
 """Each trainee's :attr:`ViewCache.owner_key`: never reused, even after a trainee is collected."""
+_CONTEXT_VERSIONS = itertools.count(0)
+"""Versions of the scored context block ("all_synced"): a new one at each sync, reset and restore."""
+
+
+def _learner_state(learner) -> dict:
+    """A copy of a numpy learner's state (:class:`CellHead`, :class:`ContextBlock`): fast and scored
+    weights, Adam's moments and step count."""
+    return {"params": [p.copy() for p in learner.params], "scored": [p.copy() for p in learner.scored],
+            "m": [m.copy() for m in learner._m], "v": [v.copy() for v in learner._v], "steps": learner.steps}
+
+
+def _load_learner_state(learner, state: dict) -> None:
+    """Put a :func:`_learner_state` back, in place (the arrays are shared with the module's tensors)."""
+    for dst, src in zip(learner.params + learner.scored + learner._m + learner._v,
+                        state["params"] + state["scored"] + state["m"] + state["v"]):
+        dst[...] = src
+    learner.steps = state["steps"]
 
 
 def _limited(method):
@@ -183,13 +150,19 @@ class Trainee:
             self.meta = {"source": str(path), **payload["meta"]}
         self.backbone.eval().requires_grad_(False)
         self.head.train()
-        self._cells_only = self.cfg.online_layers == "cells"
+        self._synced = self.cfg.online_layers == "all_synced"
+        self._cells_only = self.cfg.online_layers == "cells" or self._synced   # the numpy learner
         self._n_cells = dcfg.grid * dcfg.grid
         self._cell_head: CellHead | None = None
+        self._context: ContextBlock | None = None
         if self._cells_only:
             self.head.requires_grad_(False)        # the numpy learner updates hidden/out in place
             self._cell_head = CellHead(self.head.hidden, self.head.out, self.cfg.online_lr, self.cfg.reg_weight,
                                        self.cfg.neg_weight, self.cfg.warmup_rounds, self.cfg.ema_decay)
+        if self._synced:                           # and ctx_dw/ctx_pw, the scored copy synced every k rounds
+            self._context = ContextBlock(self.head.ctx_dw, self.head.ctx_pw, self.cfg.online_lr, self.cfg.warmup_rounds,
+                                         self.cfg.ema_decay, self.cfg.context_sync_rounds)
+        self._version = -1
         # "all": the optimiser steps the fast copy, ``self.head`` (the scored module) follows as
         # its average; without averaging the two are one module
         self._fast_head = self.head if self._cells_only or not self.cfg.ema_decay else copy.deepcopy(self.head)
@@ -214,6 +187,9 @@ class Trainee:
                 fast.copy_(base)
         if self._cell_head is not None:
             self._cell_head.reset()
+            if self._context is not None:
+                self._context.reset()
+                self._version = next(_CONTEXT_VERSIONS)
         else:
             self.optimizer = torch.optim.Adam(list(self._fast_head.parameters()), lr=self.cfg.online_lr, fused=True)
         self._replay: deque[tuple] = deque(maxlen=self.cfg.replay_capacity)
@@ -229,9 +205,9 @@ class Trainee:
         state = {"head": [p.detach().clone() for p in self.head.parameters()],
                  "replay": list(self._replay), "rng": self._rng.bit_generator.state, "rounds": self.rounds}
         if self._cell_head is not None:
-            ch = self._cell_head
-            state["cells"] = {"params": [p.copy() for p in ch.params], "scored": [p.copy() for p in ch.scored],
-                              "m": [m.copy() for m in ch._m], "v": [v.copy() for v in ch._v], "steps": ch.steps}
+            state["cells"] = _learner_state(self._cell_head)
+            if self._context is not None:
+                state["context"] = _learner_state(self._context)
         else:
             state["fast"] = [p.detach().clone() for p in self._fast_head.parameters()]
             state["optimizer"] = copy.deepcopy(self.optimizer.state_dict())
@@ -243,13 +219,14 @@ class Trainee:
             for p, v in zip(self.head.parameters(), state["head"]):
                 p.copy_(v)
         if self._cell_head is not None:
-            ch, cells = self._cell_head, state["cells"]
-            for dst, src in zip(ch.params + ch.scored + ch._m + ch._v,
-                                cells["params"] + cells["scored"] + cells["m"] + cells["v"]):
-                dst[...] = src
-            ch.steps = cells["steps"]
+            ch = self._cell_head
+            _load_learner_state(ch, state["cells"])
             ch._hidden_w[:] = ch.w1[:, :-1]           # the module holds the scored weights
             ch._hidden_b[:] = ch.w1[:, -1]
+            if self._context is not None:
+                _load_learner_state(self._context, state["context"])
+                self._context._write_module()
+                self._version = next(_CONTEXT_VERSIONS)   # every view's scored context output is stale
         else:
             with torch.no_grad():
                 for p, v in zip(self._fast_head.parameters(), state["fast"]):
@@ -287,15 +264,25 @@ class Trainee:
         with torch.no_grad():
             feats = [self.backbone(frames_to_tensor(frames[i:i + FEATURE_BATCH]))
                      for i in range(0, len(frames), FEATURE_BATCH)]
+            if self._synced:
+                return self._synced_cache(torch.cat([to_cells(f.contiguous(memory_format=torch.channels_last))
+                                                     for f in feats]).numpy())
             if self._cells_only:
                 frozen = torch.cat([self.head.context(f) for f in feats]).numpy()
                 return ViewCache(self._key, frozen=with_ones(frozen))
             return ViewCache(self._key, features=torch.cat(feats).contiguous(memory_format=torch.channels_last))
 
+    def _synced_cache(self, cells: np.ndarray) -> ViewCache:
+        """An "all_synced" cache of per-cell features ``[V, L, C]``: its scored rows still to compute."""
+        v, n, c = cells.shape
+        return ViewCache(self._key, frozen=np.empty((v, n, c + 1), np.float32), cells=np.ascontiguousarray(cells),
+                         stamps=np.full(v, -1, np.int64))
+
     @_limited
     def prepare_views(self, frames: np.ndarray) -> ViewCache:
         """The online layers' input for ``frames`` uint8 ``[V, N, N, 3]``, once per scene: the
-        backbone's features ("all"), or the frozen context block's output ("cells")."""
+        backbone's features ("all", and per cell with "all_synced"), or the frozen context block's
+        output ("cells")."""
         check_frame(frames, self.cfg.detector.image_size, "frames")
         if frames.ndim != 4 or len(frames) == 0:
             raise ValueError(f"frames must have shape [V, N, N, 3] with V ≥ 1, got {frames.shape}")
@@ -303,16 +290,19 @@ class Trainee:
 
     def adopt_views(self, inputs: np.ndarray) -> ViewCache:
         """A cache of this trainee from ``inputs``, the array another process's trainee with the
-        same settings and weights made with :meth:`prepare_views` (``ViewCache.frozen`` with
-        "cells", ``ViewCache.features`` as numpy with "all"). Shapes and dtype are checked; the
-        caller checks the values (e.g. one view against its own :meth:`prepare_views`)."""
+        same settings and weights made with :meth:`prepare_views` (its ``ViewCache.inputs``: the
+        backbone's cells with "all_synced", ``frozen`` with "cells", ``features`` as numpy with
+        "all"). Shapes and dtype are checked; the caller checks the values (e.g. one view against
+        its own :meth:`prepare_views`)."""
         if getattr(self, "_view_shape", None) is None:       # one view's shape, from a probe frame
             probe = self._features(np.zeros((1, *(self.cfg.detector.image_size,) * 2, 3), np.uint8))
-            self._view_shape = tuple((probe.frozen if self._cells_only else probe.features).shape[1:])
+            self._view_shape = tuple(probe.inputs.shape[1:])
         arr = np.asarray(inputs)
         if arr.dtype != np.float32 or arr.shape[1:] != self._view_shape or not len(arr):
             raise ValueError(f"inputs must be float32 [V, {', '.join(map(str, self._view_shape))}] with V ≥ 1, "
                              f"got {arr.dtype} {arr.shape}")
+        if self._synced:
+            return self._synced_cache(arr)
         if self._cells_only:
             return ViewCache(self._key, frozen=np.ascontiguousarray(arr))
         feats = torch.from_numpy(np.ascontiguousarray(arr)).contiguous(memory_format=torch.channels_last)
@@ -331,6 +321,10 @@ class Trainee:
             raise ValueError(f"spare must be ≥ 0, got {spare}")
         if not spare and len(idx) == cache.n_views and (idx == np.arange(cache.n_views)).all():
             return cache
+        if self._synced:
+            block = np.zeros((len(idx) + spare, *cache.cells.shape[1:]), np.float32)
+            block[:len(idx)] = cache.cells[idx]
+            return self._synced_cache(block)
         if self._cells_only:
             block = np.zeros((len(idx) + spare, *cache.frozen.shape[1:]), np.float32)
             block[:len(idx)] = cache.frozen[idx]
@@ -347,7 +341,10 @@ class Trainee:
         if not (0 <= slot < dst.n_views and 0 <= view_index < src.n_views):
             raise ValueError(f"slot must be in 0..{dst.n_views - 1} and view_index in 0..{src.n_views - 1}, "
                              f"got {slot} and {view_index}")
-        if self._cells_only:
+        if self._synced:
+            dst.cells[slot] = src.cells[view_index]
+            dst.stamps[slot] = -1
+        elif self._cells_only:
             dst.frozen[slot] = src.frozen[view_index]
         else:
             dst.features[slot] = src.features[view_index]
@@ -363,7 +360,16 @@ class Trainee:
         return idx.astype(np.int64)
 
     def _inputs(self, cache: ViewCache, idx: np.ndarray):
-        """The online layers' input for views ``idx`` (no copy when ``idx`` is 0, 1, ..., m-1)."""
+        """The per-cell layers' input for views ``idx`` under the weights that detect (no copy when
+        ``idx`` is 0, 1, ..., m-1); with "all_synced" the scored context output of the views whose
+        row predates the last sync is computed first."""
+        if self._synced:
+            stale = idx[cache.stamps[idx] != self._version]
+            if len(stale):
+                stale = np.unique(stale)
+                n, c = cache.cells.shape[1:]
+                cache.frozen[stale] = self._context.forward(cache.cells[stale]).reshape(len(stale), n, c + 1)
+                cache.stamps[stale] = self._version
         src = cache.frozen if self._cells_only else cache.features
         if len(idx) and idx[0] == 0 and (np.diff(idx) == 1).all():
             return src[:len(idx)]                  # views 0..m-1: read in place
@@ -373,7 +379,7 @@ class Trainee:
     def _train_step(self, x, box: np.ndarray) -> float:
         # one labelled view = the online layers' input and its training targets (made once,
         # reused by the replay)
-        if self._cells_only:
+        if self._cells_only:                       # with "all_synced", x is the features' cells [1, L, C]
             item = (x, CellTargets.for_box(box, self.cfg.detector))
         else:
             item = (x, make_targets([box[None]], self.cfg.detector))
@@ -381,7 +387,15 @@ class Trainee:
         if self._replay and self.cfg.replay_size:
             n = min(self.cfg.replay_size, len(self._replay))
             batch += [self._replay[i] for i in self._rng.choice(len(self._replay), size=n, replace=False)]
-        if self._cells_only:
+        if self._synced:
+            x_ctx, saved = self._context.forward(np.concatenate([f for f, _ in batch]), fast=True, keep=True)
+            loss, grads, d_x = self._cell_head.loss_and_grads(x_ctx, CellTargets.stack([t for _, t in batch], self._n_cells),
+                                                              input_grad=True)
+            ctx_grads = self._context.backward(saved, d_x)
+            self._cell_head.apply(grads)
+            if self._context.apply(ctx_grads):
+                self._version = next(_CONTEXT_VERSIONS)
+        elif self._cells_only:
             cells = np.concatenate([f for f, _ in batch]).reshape(-1, x.shape[-1])
             loss = self._cell_head.train_step(cells, CellTargets.stack([t for _, t in batch], self._n_cells))
         else:
@@ -411,7 +425,7 @@ class Trainee:
         if frame.ndim != 3:
             raise ValueError(f"frame must have shape [{size}, {size}, 3], got {frame.shape}")
         b = check_box(box, size)
-        return self._train_step(self._inputs(self._features(frame[None]), np.zeros(1, np.int64)), b)
+        return self._train_step(self._train_input(self._features(frame[None]), 0), b)
 
     @_limited
     def train_round_cached(self, cache: ViewCache, view_index: int, box) -> float:
@@ -421,8 +435,13 @@ class Trainee:
                 or not 0 <= view_index < cache.n_views:
             raise ValueError(f"view_index must be an integer in 0..{cache.n_views - 1}, got {view_index!r}")
         b = check_box(box, self.cfg.detector.image_size)
-        src = cache.frozen if self._cells_only else cache.features
-        return self._train_step(src[int(view_index):int(view_index) + 1], b)
+        return self._train_step(self._train_input(cache, int(view_index)), b)
+
+    def _train_input(self, cache: ViewCache, v: int):
+        """What a round trains on for view ``v``: the learner's input ("cells": the frozen context
+        output; "all_synced": the backbone's cells; "all": its feature map), one view."""
+        src = cache.cells if self._synced else cache.frozen if self._cells_only else cache.features
+        return src[v:v + 1]
 
     # ----------------------------------------------------------------------------- detection
     @_limited

@@ -8,12 +8,14 @@ import numpy as np
 
 from perception.detector import DetectorConfig
 
-ONLINE_LAYERS = ("all", "cells")
-DEFAULT_LR = {"all": 3e-3, "cells": 1e-2}
+ONLINE_LAYERS = ("all", "all_synced", "cells")
+DEFAULT_LR = {"all": 3e-3, "all_synced": 6e-3, "cells": 1e-2}
 """Online learning rate per setting, each chosen on the 20 validation scenes 10000-10019
 (docs/BENCHMARKS.md): the smallest rate with the best median oracle rounds to AP 0.85 that stays
 clear of the "trivial" bound of 50 rounds ("all": 3e-3 → 90 rounds, 6e-3 → 60; "cells": 1e-2 → 90,
-3e-3 → 150, 2e-2 → 90 with a weaker one-view gain)."""
+3e-3 → 150, 2e-2 → 90 with a weaker one-view gain). "all_synced": 6e-3, the rate at which the
+whole head online gave the heuristic's best five minutes on the same scenes (docs/BENCHMARKS.md,
+"what else moves the heuristic's five minutes")."""
 
 
 @dataclass(frozen=True)
@@ -24,14 +26,20 @@ class TraineeConfig:
     """Detector architecture; must match the weights file."""
     weights_path: str | None = None
     """Base model to load; None = the shipped ``perception/weights/base.pt`` (the paper's pre-trained SSD)."""
-    online_layers: str = "cells"
-    """Which head layers train online: ``"cells"`` (the context block stays at the base model's
-    weights and is cached per scene; ``hidden`` and ``out`` train) or ``"all"``. Ours: the paper
-    fine-tunes its SSD without saying which layers. "cells" keeps every issue #3 figure on the
-    evaluation scenes and makes an environment step several times cheaper (docs/BENCHMARKS.md)."""
+    online_layers: str = "all_synced"
+    """Which head layers train online. ``"all_synced"`` (the default since issue #21): the whole
+    head trains every round, in numpy, while the scored context block follows the fast one only
+    every ``context_sync_rounds`` rounds, so that its output per view is computed once per sync
+    (:mod:`perception.contexthead`); on 20 validation scenes it gave 1.05–1.08× the 5-minute ITB_t
+    of "cells" for Random and the heuristic on both platforms, at about half the environment's
+    warm steps per second (docs/BENCHMARKS.md, "the whole head online, its scored context synced").
+    ``"cells"`` (the default before): the context block stays at the base model's weights and is
+    cached per scene; ``hidden`` and ``out`` train. ``"all"``: the whole head through torch, its
+    average taken every round (the reference; several times slower). The paper fine-tunes its SSD
+    without saying which layers."""
     lr: float | None = None
-    """Online learning rate of the head (Adam); None = ``DEFAULT_LR[online_layers]`` (1e-2 for
-    "cells", 3e-3 for "all"; ours, chosen on validation scenes)."""
+    """Online learning rate of the head (Adam); None = ``DEFAULT_LR[online_layers]`` (6e-3 for
+    "all_synced", 1e-2 for "cells", 3e-3 for "all"; ours, chosen on validation scenes)."""
     warmup_rounds: int = 20
     """Rounds of linear learning-rate warm-up after ``reset()``: round ``t`` steps with
     ``lr · min(1, t / warmup_rounds)``; 0 = none (ours, chosen on validation scenes: without it
@@ -47,6 +55,11 @@ class TraineeConfig:
     weights (the paper's plain fine-tuning). Ours (issue #21, module docstring), chosen on 20
     validation scenes among 0.8, 0.85 and 0.9 at ``replay_size`` 7 (docs/BENCHMARKS.md, "trainee:
     steady rounds"): every round-steadiness bar met with margin, and faster in its first rounds than 0.9."""
+    context_sync_rounds: int = 10
+    """With ``online_layers = "all_synced"``: the scored context block takes the fast one's average
+    every this many rounds (``avg ← avg + (1 − decay^k)(fast − avg)``), and is fixed between.
+    Ours: 10 kept the whole head's gain on 20 validation scenes where 30 lost some
+    (scripts/probe_context_sync.py, docs/BENCHMARKS.md)."""
     replay_size: int = 7
     """Earlier labelled views added to each round's minibatch (ours; the paper trains on one view;
     7, with ``ema_decay``, chosen on validation scenes as above: 3 before issue #21)."""
@@ -87,6 +100,9 @@ class TraineeConfig:
             raise ValueError(f"TraineeConfig.neg_weight must be > 0, got {self.neg_weight}")
         if isinstance(self.warmup_rounds, bool) or not isinstance(self.warmup_rounds, int) or self.warmup_rounds < 0:
             raise ValueError(f"TraineeConfig.warmup_rounds must be an integer ≥ 0, got {self.warmup_rounds!r}")
+        if isinstance(self.context_sync_rounds, bool) or not isinstance(self.context_sync_rounds, int) \
+                or self.context_sync_rounds < 1:
+            raise ValueError(f"TraineeConfig.context_sync_rounds must be an integer ≥ 1, got {self.context_sync_rounds!r}")
         if not 0.0 <= self.score_threshold <= 1.0:
             raise ValueError(f"TraineeConfig.score_threshold must be in [0, 1], got {self.score_threshold}")
         for name in ("torch_threads", "blas_threads"):
@@ -103,4 +119,5 @@ class TraineeConfig:
         the loaded trainee's, :meth:`Trainee.describe`)."""
         return {"scored_weights": f"ema({self.ema_decay:g})" if self.ema_decay else "fast",
                 "online_layers": self.online_layers, "lr": self.online_lr, "warmup_rounds": self.warmup_rounds,
-                "neg_weight": self.neg_weight, "ema_decay": self.ema_decay, "replay_size": self.replay_size}
+                "neg_weight": self.neg_weight, "ema_decay": self.ema_decay, "replay_size": self.replay_size,
+                **({"context_sync_rounds": self.context_sync_rounds} if self.online_layers == "all_synced" else {})}

@@ -297,7 +297,7 @@ class CuriosityEnv(gym.Env):
                 self.scenes.put(self.views)
                 cache = self.trainee.adopt_views(got["inputs"])
                 own = self.trainee.prepare_views(self.views.rgb[:1])
-                check_same_inputs(own.frozen if own.frozen is not None else own.features.numpy(),
+                check_same_inputs(own.inputs,
                                   got["inputs"][:1], scene_seed)
             else:
                 self.views = self.scenes.get(scene_seed)

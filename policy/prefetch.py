@@ -86,7 +86,7 @@ def _serve(stdin, stdout) -> None:
         try:
             views = supply.get(seed)
             cache = trainee.prepare_views(views.rgb)
-            inputs = cache.frozen if cache.frozen is not None else cache.features.numpy()
+            inputs = cache.inputs
             answer = (seed, {"rgb": views.rgb, "box": views.box, "visible": views.visible,
                              "visible_frac": views.visible_frac, "inputs": inputs}, None)
         except Exception:                                   # reported to the env, which prepares it itself

@@ -56,13 +56,15 @@ def test_cellhead_average_follows_the_fast_weights_which_train_as_without_it():
         CellHead(avg_head.hidden, avg_head.out, lr=1e-2, ema_decay=1.0)
 
 
-@pytest.mark.parametrize("online_layers", ["cells", "all"])
+@pytest.mark.parametrize("online_layers", ["cells", "all", "all_synced"])
 def test_the_trainee_detects_with_the_average_of_the_plain_trainees_weights(online_layers):
     # the same rounds with and without averaging: the averaged trainee's head is, after each round,
     # the moving average of the plain trainee's head, and its detections are that head's
+    # ("all_synced" with a sync every round is the "all" average; tests/perception/test_contexthead.py
+    # has the syncs every k rounds)
     decay = 0.75
-    plain = _trainee(online_layers=online_layers, ema_decay=0.0)
-    avg = _trainee(online_layers=online_layers, ema_decay=decay)
+    plain = _trainee(online_layers=online_layers, ema_decay=0.0, context_sync_rounds=1)
+    avg = _trainee(online_layers=online_layers, ema_decay=decay, context_sync_rounds=1)
     frames, boxes = _frames(6)
     cp, ca = plain.prepare_views(frames), avg.prepare_views(frames)
     expect = [p.detach().clone() for p in avg.head_state()]
@@ -78,6 +80,8 @@ def test_the_trainee_detects_with_the_average_of_the_plain_trainees_weights(onli
             p.copy_(e)
     if ref._cell_head is not None:
         ref._cell_head.reset()
+    if ref._context is not None:
+        ref._context.reset()
     b_avg, s_avg = avg.detect_dense_cached(ca, range(6))
     b_ref, s_ref = ref.detect_dense_cached(ref.prepare_views(frames), range(6))
     np.testing.assert_allclose(s_avg, s_ref, atol=1e-5)
@@ -86,11 +90,14 @@ def test_the_trainee_detects_with_the_average_of_the_plain_trainees_weights(onli
     assert avg.scored_weights == "ema(0.75)" and plain.scored_weights == "fast"
     avg.reset()
     assert all(torch.equal(a, b) for a, b in zip(avg.head_state(), _trainee(online_layers=online_layers).head_state()))
+    _, s_reset = avg.detect_dense_cached(ca, range(6))               # the cache's rows from before are stale
+    base = _trainee(online_layers=online_layers)
+    np.testing.assert_array_equal(s_reset, base.detect_dense_cached(base.prepare_views(frames), range(6))[1])
 
 
-@pytest.mark.parametrize("online_layers", ["cells", "all"])
+@pytest.mark.parametrize("online_layers", ["cells", "all", "all_synced"])
 def test_a_saved_detector_loads_and_detects_as_the_averaged_trainee(tmp_path, online_layers):
-    t = _trainee(online_layers=online_layers, ema_decay=0.8)
+    t = _trainee(online_layers=online_layers, ema_decay=0.8, context_sync_rounds=3)
     frames, boxes = _frames(4)
     for i in range(4):
         t.train_round(frames[i], boxes[i])
@@ -100,6 +107,9 @@ def test_a_saved_detector_loads_and_detects_as_the_averaged_trainee(tmp_path, on
         assert torch.equal(a, b)
     if t._fast_head is not t.head:                  # "all": the file holds the average, not the fast copy
         assert not all(torch.equal(a, b) for a, b in zip(t._fast_head.parameters(), loaded.head.parameters()))
+    if t._context is not None:                      # "all_synced": the scored context block of the last sync
+        np.testing.assert_array_equal(loaded.head.ctx_pw.bias.detach().numpy(), t._context.scored[2][:, -1])
+        assert not np.array_equal(t._context.scored[2], t._context.params[2])
     assert loaded.meta["scored_weights"] == "ema(0.8)" and loaded.meta["rounds"] == 4
     assert loaded.meta["scene_seed"] == 7
     b1, s1 = t.detect(frames[0])
@@ -130,25 +140,29 @@ def test_round_figures_by_hand():
         study.round_figures([])
 
 
-@pytest.mark.parametrize("online_layers,decay", [("cells", 0.8), ("cells", 0.0), ("all", 0.8)])
+@pytest.mark.parametrize("online_layers,decay", [("cells", 0.8), ("cells", 0.0), ("all", 0.8), ("all_synced", 0.8)])
 def test_a_restored_snapshot_trains_and_detects_bit_for_bit_as_the_original(online_layers, decay):
-    t = _trainee(online_layers=online_layers, ema_decay=decay, replay_size=2)
+    t = _trainee(online_layers=online_layers, ema_decay=decay, replay_size=2, context_sync_rounds=3)
     frames, boxes = _frames(8)
     cache = t.prepare_views(frames)
     for i in range(4):
         t.train_round_cached(cache, i, boxes[i])
     snap = t.snapshot()
+    at_snap = t.detect_dense_cached(cache, range(8))
     after = []
     for i in range(4, 8):                      # the original goes on
         after.append(t.train_round_cached(cache, i, boxes[i]))
     final, dets = t.head_state(), t.detect_dense_cached(cache, range(8))
-    t.restore(snap)                            # back, and the same rounds again
+    t.restore(snap)                            # back: it detects as then (no row of the cache kept from after)
+    for a, b in zip(at_snap, t.detect_dense_cached(cache, range(8))):
+        np.testing.assert_array_equal(a, b)
+    # and the same rounds again
     again = [t.train_round_cached(cache, i, boxes[i]) for i in range(4, 8)]
     assert again == after and t.rounds == 8
     assert all(torch.equal(a, b) for a, b in zip(final, t.head_state()))
     for a, b in zip(dets, t.detect_dense_cached(cache, range(8))):
         np.testing.assert_array_equal(a, b)
-    other = _trainee(online_layers=online_layers, ema_decay=decay, replay_size=2)   # a second trainee takes it too
+    other = _trainee(online_layers=online_layers, ema_decay=decay, replay_size=2, context_sync_rounds=3)   # a second trainee takes it too
     other.restore(snap)
     oc = other.prepare_views(frames)
     assert [other.train_round_cached(oc, i, boxes[i]) for i in range(4, 8)] == after

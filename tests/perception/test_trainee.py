@@ -33,9 +33,17 @@ def _same(a: list[torch.Tensor], b: list[torch.Tensor]) -> bool:
     return len(a) == len(b) and all(torch.equal(x, y) for x, y in zip(a, b))
 
 
-@pytest.mark.parametrize("online_layers", ["all", "cells"])
+SYNCED = {"context_sync_rounds": 3}
+"""Settings of an "all_synced" trainee in these tests: the scored context block follows every 3rd round."""
+
+
+def _layers(online_layers: str) -> dict:
+    return {"online_layers": online_layers, **(SYNCED if online_layers == "all_synced" else {})}
+
+
+@pytest.mark.parametrize("online_layers", ["all", "all_synced", "cells"])
 def test_training_round_changes_the_head_and_reset_restores_it_bit_exactly(online_layers):
-    t = _random_trainee(online_layers=online_layers)
+    t = _random_trainee(**_layers(online_layers))
     frames, boxes = _frames(6)
     base = t.head_state()
     backbone_before = [p.detach().clone() for p in t.backbone.parameters()]
@@ -43,7 +51,7 @@ def test_training_round_changes_the_head_and_reset_restores_it_bit_exactly(onlin
     trained = t.head_state()
     assert all(np.isfinite(losses))
     assert not _same(base, trained)
-    online = slice(None) if online_layers == "all" else slice(4, None)   # "cells": hidden and out only
+    online = slice(4, None) if online_layers == "cells" else slice(None)   # "cells": hidden and out only
     assert all(not torch.equal(a, b) for a, b in zip(base[online], trained[online]))
     assert all(torch.equal(a, b) for a, b in zip(base[:4], trained[:4])) == (online_layers == "cells")
     assert _same(backbone_before, [p.detach() for p in t.backbone.parameters()])  # frozen
@@ -68,12 +76,12 @@ def test_reset_with_another_seed_changes_the_replay_draws():
     assert not _same(runs[0], runs[1])
 
 
-@pytest.mark.parametrize("online_layers", ["all", "cells"])
+@pytest.mark.parametrize("online_layers", ["all", "all_synced", "cells"])
 def test_cached_path_is_identical_to_the_plain_path(online_layers):
     frames, boxes = _frames(12)
     gt = boxes.copy()
     gt[3] = np.nan
-    plain, cached = _random_trainee(online_layers=online_layers), _random_trainee(online_layers=online_layers)
+    plain, cached = _random_trainee(**_layers(online_layers)), _random_trainee(**_layers(online_layers))
     cache = cached.prepare_views(frames)
     order = [0, 5, 5, 2, 11, 7, 0, 9]
     for i in order:
@@ -184,10 +192,10 @@ def test_bad_detector_config_raises():
         DetectorConfig(top_k=0)
 
 
-@pytest.mark.parametrize("online_layers", ["all", "cells"])
+@pytest.mark.parametrize("online_layers", ["all", "all_synced", "cells"])
 def test_a_subset_cache_detects_and_trains_like_the_views_it_holds(online_layers):
     frames, boxes = _frames(9)
-    t = _random_trainee(online_layers=online_layers)
+    t = _random_trainee(online_layers=online_layers, context_sync_rounds=1)     # "all_synced": a sync each round
     cache = t.prepare_views(frames)
     assert t.subset(cache, np.arange(9)) is cache
     views = np.array([7, 2, 4])

@@ -1,4 +1,4 @@
-"""``TraineeConfig.online_layers = "cells"`` (the default): the context block stays at the base
+"""``TraineeConfig.online_layers = "cells"`` (the default before issue #21): the context block stays at the base
 weights and is cached per scene, and the cached context is the head's own context block (so
 "cells" detects exactly like "all" before any training). Which layers train, and the cached path's
 bit-identity with the plain path, for both settings: test_trainee.py."""
@@ -52,10 +52,11 @@ def test_bad_online_layers_value_raises():
 
 
 def test_the_learning_rate_defaults_per_setting():
-    assert TraineeConfig().online_layers == "cells" and TraineeConfig().online_lr == 1e-2
+    assert TraineeConfig().online_layers == "all_synced" and TraineeConfig().online_lr == 6e-3
+    assert TraineeConfig(online_layers="cells").online_lr == 1e-2
     assert TraineeConfig(online_layers="all").online_lr == 3e-3
     assert TraineeConfig(online_layers="all", lr=5e-4).online_lr == 5e-4
-    t = _random_trainee()
+    t = _random_trainee(online_layers="cells")
     assert t._cell_head.lr == 1e-2
 
 
