@@ -17,6 +17,11 @@ features added back and a ReLU) is, on features ``f`` ``[B, G, G, C]`` (channels
 * **Adam** as the per-cell layers' (:func:`perception.cellhead.adam_step`, the same step count and
   warm-up).
 
+The depthwise convolution and its taps' gradient are compiled loops
+(:func:`perception.kernels.depthwise_conv`, :func:`perception.kernels.depthwise_tap_grads`: on
+8 views about 0.2 ms each, where nine shifted numpy products took about 1 ms); the rest is numpy's
+matrix products. A round of the whole head costs ≈ 1.9 ms against "cells"' 0.65 ms.
+
 The **scored** context block (what the AP pass, the state's detections and a saved detector use)
 is not the fast one: every ``sync_rounds``-th step it moves toward the fast weights by
 ``1 − decay^k`` (the per-round average's time constant over k rounds; ``decay`` 0: it takes the

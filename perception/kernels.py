@@ -8,7 +8,10 @@ one compiled call each (``numba.njit``, compiled on first use and cached on disk
 
 The training round's output layer (loss, its gradient and the backward pass to the hidden layer:
 :func:`head_backward`), the AP pass's ReLU and objectness (:func:`relu_objectness`) and a labelled
-view's targets (:func:`box_targets`) are compiled the same way; with 7 replay views a round's
+view's targets (:func:`box_targets`) are compiled the same way, and so are the context block's
+depthwise convolution, its taps' gradient and its residual ReLU (:func:`depthwise_conv`,
+:func:`depthwise_tap_grads`, :func:`residual_relu`, :func:`relu_grad`; ``online_layers =
+"all_synced"``, :mod:`perception.contexthead`); with 7 replay views a round's
 numpy formulation spent more in small array operations than in its two matrix products. Their
 references are torch's: autograd and the module's forward (``tests/perception/test_cellhead.py``).
 

@@ -8,7 +8,9 @@ there, but the *scored* head's context block follows the fast one only every K-t
 average taken with ``1 - decay**K``, the same time constant), so between syncs the scored context
 output of a view can be reused. The per-cell layers are averaged every round by the trainee's own round.
 
-This is a measurement, not the trainee: it patches one Trainee instance (``_train_step`` wrapped to undo the context block's
+The schedule it measured is now the trainee's default, built in (``online_layers = "all_synced"``,
+perception/contexthead.py); this script stays as the record of the probe that chose k. It is a
+measurement, not the trainee: it patches one Trainee instance (``_train_step`` wrapped to undo the context block's
 average between syncs, ``detect_dense_cached``'s context block through a per-slot memo that ``copy_view``
 invalidates). K = 1 is the whole head as shipped under "all".
 
