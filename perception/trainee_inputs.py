@@ -12,8 +12,10 @@ import torch
 class ViewCache:
     """What the online layers need of a scene's views, made by :meth:`Trainee.prepare_views`.
 
-    It depends only on the frames and the frozen layers, not on training: keep it for a scene and
-    reuse it across episodes and ``reset()``.
+    Its inputs depend only on the frames and the frozen layers, not on training: keep it for a
+    scene and reuse it across episodes and ``reset()``. With "all_synced" it also holds each view's
+    scored context output, which does depend on training; its ``stamps`` say which block made each
+    row, and the trainee recomputes a row whose stamp is not the current block's before reading it.
     """
 
     owner_key: int
