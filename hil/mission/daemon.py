@@ -54,13 +54,14 @@ import cv2
 import numpy as np
 import zenoh
 
-from flight.timing import ACTION_NAMES, PLATFORMS, TimingConfig
-from flight.vehicle import CommandFailed, TelemetryLost, VehicleError
+from flight.timing import PLATFORMS, TimingConfig
+from flight.vehicle import TelemetryLost, VehicleError
 from hil.link.frame import CameraFrame
 from hil.link.keys import VehicleKeys
 from hil.link.operator_link import Outcome, OperatorLink, Rejection
 from hil.mission.config import DaemonConfig
 from hil.mission.feeds import ClockRate, FrameFeed, TruthFeed
+from hil.mission.report import detections_px, frame_detections, link_lost, mission_status
 from hil.mission.result import BackgroundLog, MissionResult
 from hil.mission.step import MissionStepper, StepRecord
 from perception.frames import FrameGeometry
@@ -195,28 +196,13 @@ class Daemon:
 
     def _publish_status(self) -> None:
         """Put the daemon's status on Zenoh; a failure is logged once and never stops the mission."""
-        from hil.link.status import VehicleStatus, encode_status
+        from hil.link.status import encode_status
 
-        st, v, disk = self.stepper, self.vehicle, self.views.disk
-        last = self.result.steps[-1] if self.result.steps else None
-        mode = None if v is None else v.flight_mode
         try:
-            cell = (last.orbit, last.angle) if last is not None else None
-            if v is not None and v.in_air and v.frame is not None:
-                cell = v.grid_position()      # where it is now (between grid points: the nearest)
-            scored = self._phase != "starting"
-            ap = st.ap if scored and st.ap == st.ap else None
-            status = VehicleStatus(
-                vehicle=self.cfg.vehicle, phase=self._phase, text=self._status_text,
-                flight_mode=None if mode is None else str(getattr(mode, "name", mode))[:32],
-                armed=bool(v is not None and v.armed), step=st.steps,
-                action=None if last is None else ACTION_NAMES[last.action],
-                orbit=None if cell is None else int(cell[0]), angle=None if cell is None else int(cell[1]),
-                n_orbits=disk.n_orbits, n_angles=disk.n_angles,
-                ap=None if ap is None else min(1.0, max(0.0, float(ap))),
-                p0=None if ap is None else min(1.0, max(0.0, float(st.p0))),
-                clicks=st.clicks, t_elapsed_s=max(0.0, st.t_elapsed_s),
-                mission_s=self.cfg.seconds, operators=tuple(sorted(self.link.operators_online())))
+            status = mission_status(
+                vehicle_name=self.cfg.vehicle, phase=self._phase, text=self._status_text, stepper=self.stepper,
+                vehicle=self.vehicle, disk=self.views.disk, last_step=self.result.steps[-1] if self.result.steps else None,
+                mission_s=self.cfg.seconds, operators=self.link.operators_online())
             self._status_pub.put(encode_status(status))
         except Exception as exc:  # noqa: BLE001 - a status is for people; the mission flies on
             if not self._status_failed:
@@ -327,7 +313,7 @@ class Daemon:
                     raise RuntimeError(f"the camera sent nothing for {LOST_CAMERA_GIVE_UP_S:g} s")
                 rec = await self._step(frame, ready_wall, ready_vehicle_s)
             except VehicleError as exc:
-                if not self._link_lost(exc):
+                if not link_lost(exc, self.vehicle.telemetry_age_s, LINK_STALE_S):
                     raise
                 if await self._ride_out_link_loss(exc):
                     after_seq = None
@@ -351,14 +337,6 @@ class Daemon:
     def _mode_name(self) -> str:
         mode = self.vehicle.flight_mode
         return "unknown" if mode is None else str(getattr(mode, "name", mode))
-
-    def _link_lost(self, exc: VehicleError) -> bool:
-        """Whether a flight error means the MAVLink link is gone (rather than a refusal)."""
-        if isinstance(exc, TelemetryLost):
-            return True
-        return (isinstance(exc, CommandFailed) and getattr(exc.result, "name", "") in ("TIMEOUT", "NO_SYSTEM",
-                                                                                       "CONNECTION_ERROR")
-                or self.vehicle.telemetry_age_s > LINK_STALE_S)
 
     async def _ride_out_link_loss(self, exc: VehicleError) -> bool:
         """The link is lost: pause the policy until it is back. True: resume the mission (the vehicle
@@ -486,7 +464,8 @@ class Daemon:
         self.result.requests_sent += 1
         result = await self.link.request(
             frame.jpeg, frame.width_px, frame.height_px, budget_wall_s, frame_stamp_s=frame.stamp_s,
-            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s, detections=self._detections_px())
+            deadline_vehicle_s=frame.stamp_s + cfg.request_deadline_s,
+            detections=detections_px(self.geometry, *st.last_detections, self.trainee.cfg.score_threshold))
         rid = result.request_id or "none"
         if result.request_id is not None:
             self.mlog.annotation_request(sent_ns, request_id=rid, deadline_ns=sent_ns + _ns(cfg.request_deadline_s),
@@ -512,34 +491,15 @@ class Daemon:
         self._note(f"request {rid}: {result.outcome.value}; the mission goes on", "warning")
         return False
 
-    def _detections_px(self) -> list:
-        """The decision's detections at or above the state's threshold, in frame pixels (the
-        operator's page draws them faintly)."""
-        from hil.link.payloads import Box, Detection
-
-        g, (boxes, scores) = self.geometry, self.stepper.last_detections
-        out = []
-        for b, c in zip(boxes, scores):
-            if c < self.trainee.cfg.score_threshold:
-                continue
-            x1, y1, x2, y2 = (float(v) for v in g.box_to_frame(b))
-            x1, y1 = max(0.0, x1), max(0.0, y1)
-            x2, y2 = min(float(g.width_px), x2), min(float(g.height_px), y2)
-            if x2 > x1 and y2 > y1:
-                out.append(Detection(Box(x1, y1, x2, y2), min(1.0, float(c))))
-        return out[:64]
-
     def _log_decision(self, frame: CameraFrame, view: np.ndarray) -> None:
         truth = self.truth.get(frame.stamp_s)
         g = self.geometry
-        boxes, scores = self.stepper.last_detections
-        keep = scores >= self.trainee.cfg.score_threshold
+        shown = frame_detections(g, *self.stepper.last_detections, self.trainee.cfg.score_threshold)
         track = self.stepper.track_box
         self.mlog.camera_annotations(
             _ns(frame.stamp_s), truth_box_px=None if truth is None or truth.box is None else list(truth.box),
             tracked_box_px=None if track is None else g.box_to_frame(track).tolist(),
-            detection_boxes_px=[g.box_to_frame(b).tolist() for b in boxes[keep]],
-            detection_confidences=[float(s) for s in scores[keep]])
+            detection_boxes_px=[b.tolist() for b, _ in shown], detection_confidences=[c for _, c in shown])
 
     def save_detector(self) -> None:
         """Write the detector as it detects now (the scored weights: the average, by default)

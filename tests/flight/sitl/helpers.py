@@ -69,9 +69,17 @@ class RawPeer:
                 data, _ = self.sock.recvfrom(65535)
             except socket.timeout:
                 continue
-            out.extend(m for m in (self.rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA")
+            out.extend(self._parse(data))
         self.inbox.extend(out)
         return out
+
+    def _parse(self, data: bytes) -> list:
+        """The good messages in one datagram, each stamped ``rx_monotonic`` (when it was read)."""
+        now = time.monotonic()
+        msgs = [m for m in (self.rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+        for m in msgs:
+            m.rx_monotonic = now
+        return msgs
 
     def drain(self) -> list:
         """Everything already in the socket, read without waiting (also kept in ``inbox``). A fixed
@@ -83,7 +91,7 @@ class RawPeer:
                 data, _ = self.sock.recvfrom(65535, socket.MSG_DONTWAIT)
             except (BlockingIOError, TimeoutError):  # nothing left (the socket has a timeout)
                 break
-            out.extend(m for m in (self.rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA")
+            out.extend(self._parse(data))
         self.inbox.extend(out)
         return out
 

@@ -44,11 +44,12 @@ def test_heartbeat_is_a_px4_quadrotor_in_hold(sitl):
 
 def test_timestamps_are_sim_time(sitl):
     v, peer = sitl
+    peer.drain()  # what queued before the test: its read time says nothing of when it was sent
     peer.inbox.clear()
     a = peer.wait_for("ATTITUDE")
-    w0 = time.monotonic()
     b = peer.wait_for("ATTITUDE", lambda m: m.time_boot_ms > a.time_boot_ms + 3000)
-    ratio = (b.time_boot_ms - a.time_boot_ms) / 1000.0 / (time.monotonic() - w0)
+    # both ends timed on receipt, so neither the test's own work nor a late read biases the ratio
+    ratio = (b.time_boot_ms - a.time_boot_ms) / 1000.0 / (b.rx_monotonic - a.rx_monotonic)
     assert 6.0 < ratio < 12.0, f"sim/wall {ratio:.1f} at speed 10"
     assert abs(b.time_boot_ms / 1000.0 - v.t_s) < 1.0
 
