@@ -9,7 +9,7 @@ the loop, :mod:`hil.mission.feeds`); operator presence (:class:`hil.link.operato
 ``mission.log.vehicle`` (the vehicle's location, twice a second); ``mission.decisions`` (this
 module's step loop). The trainee and the tracker compute on two one-thread executors, so a
 training round, a tracker update and the flight overlap and never block the loop; the MCAP log is
-written on a third (:class:`BackgroundLog`).
+written on a third (:class:`BackgroundLog`), each message through :class:`hil.mission.journal.Journal`.
 
 **A mission.** Query the scene's disk views (SITL: ``sim/views``) and score the base trainee on
 them (P_0); wait up to ``operator_wait_s`` for an operator; arm, take off to the disk height over
@@ -58,10 +58,11 @@ from flight.timing import PLATFORMS, TimingConfig
 from flight.vehicle import TelemetryLost, VehicleError
 from hil.link.frame import CameraFrame
 from hil.link.keys import VehicleKeys
-from hil.link.operator_link import Outcome, OperatorLink, Rejection
+from hil.link.operator_link import Outcome, OperatorLink
 from hil.mission.config import DaemonConfig
 from hil.mission.feeds import ClockRate, FrameFeed, TruthFeed
-from hil.mission.report import detections_px, frame_detections, link_lost, mission_status
+from hil.mission.journal import Journal
+from hil.mission.report import detections_px, link_lost, mission_status
 from hil.mission.result import BackgroundLog, MissionResult
 from hil.mission.step import MissionStepper, StepRecord
 from perception.frames import FrameGeometry
@@ -77,10 +78,6 @@ LINK_GIVE_UP_S = 120.0
 """Wall seconds the daemon waits for a lost MAVLink link before it gives up (the failsafe flies)."""
 
 
-def _ns(t_s: float) -> int:
-    return max(0, int(round(t_s * 1e9)))
-
-
 class Daemon:
     """One mission; :meth:`run` does it all. Construct inside a running loop."""
 
@@ -94,6 +91,9 @@ class Daemon:
         self.session = session
         self.result = MissionResult(Path(mission_log.path))
         self.mlog = BackgroundLog(mission_log, self.result, on_fail=self._log_failed_threadsafe)
+        self.journal = Journal(self.mlog, self.result,
+                               lambda: self.vehicle.vehicle_time_s if self.vehicle is not None else float("nan"))
+        self._note = self.journal.note
         self.loop = asyncio.get_running_loop()
         self.views = scene_views
         self.profile = PLATFORMS[cfg.profile_name]
@@ -104,10 +104,10 @@ class Daemon:
         self.policy = make_policy(cfg.policy, seed=cfg.seed, platform=cfg.profile_name)
         self.stepper = MissionStepper(self.views.disk, self.timing, RewardConfig(), self.trainee, self.policy)
         self.rate = ClockRate()
-        self.frames = FrameFeed(session, self.keys.camera_frame, on_frame=self._log_frame)
+        self.frames = FrameFeed(session, self.keys.camera_frame, on_frame=self.journal.frame)
         self.truth = TruthFeed(session, self.keys.sim_truth)
-        self.link = OperatorLink(session, cfg.vehicle, on_reject=self._log_rejection,
-                                 on_presence=self._log_presence)
+        self.link = OperatorLink(session, cfg.vehicle, on_reject=self.journal.rejection,
+                                 on_presence=self.journal.presence)
         self.geometry: FrameGeometry | None = None
         self.vehicle = None
         self._cache = None
@@ -138,22 +138,7 @@ class Daemon:
             self.geometry = FrameGeometry(frame.width_px, frame.height_px, self.views.size)
         return self.geometry.view(rgb)
 
-    # -- logging (loop thread) -------------------------------------------------------------------
-    def _log_frame(self, frame: CameraFrame) -> None:
-        t_ns = _ns(frame.stamp_s)
-        self.mlog.camera_image(t_ns, jpeg=frame.jpeg)
-        w, x, y, z = frame.orientation_wxyz
-        self.mlog.transform(t_ns, parent_frame="disk", child_frame="camera",
-                            translation_m=frame.position_enu_m, rotation_xyzw=(x, y, z, w))
-
-    def _log_rejection(self, rej: Rejection) -> None:
-        self.result.rejections += 1
-        self.mlog.annotation_reply(self._now_ns(), request_id=rej.request_id, operator=rej.operator or "unknown",
-                                   status="rejected", reason=f"{rej.reason.value}: {rej.detail}")
-
-    def _log_presence(self, online: frozenset[str]) -> None:
-        self.mlog.log(self._now_ns(), f"operators online: {', '.join(sorted(online)) or 'none'}", name="hil.link")
-
+    # -- logging (loop thread; what is written: hil.mission.journal) -------------------------------
     def _log_failed_threadsafe(self, exc: BaseException) -> None:
         self.loop.call_soon_threadsafe(self._log_failed, exc)
 
@@ -166,20 +151,11 @@ class Daemon:
         """The status text's prefix once the log has failed (first: texts are cut at 200 characters)."""
         return "" if self.result.log_failure is None else "MISSION LOG FAILED, not recording · "
 
-    def _now_ns(self) -> int:
-        t = self.vehicle.vehicle_time_s if self.vehicle is not None else float("nan")
-        return _ns(t) if t == t else 0
-
-    def _note(self, message: str, level: str = "info") -> None:
-        getattr(log, "warning" if level == "warning" else "info")(message)
-        self.mlog.log(self._now_ns(), message, level=level, name="hil.mission")
-
     async def _log_vehicle(self) -> None:
         for tick in itertools.count():
             p = self.vehicle.position
             if p is not None and self.vehicle.telemetry_age_s < 1.0:     # no stale fixes while the link is lost
-                self.mlog.vehicle_location(self._now_ns(), lat_deg=p.latitude_deg, lon_deg=p.longitude_deg,
-                                           alt_m=p.absolute_altitude_m)
+                self.journal.location(p)
                 self.rate.sample(self.loop.time(), self.vehicle.vehicle_time_s)
             if tick % 2:
                 self._publish_status()
@@ -412,7 +388,8 @@ class Daemon:
         self.result.decision_ms.append((done - arrived_wall) * 1e3)
         self.result.decision_parts_ms.append(((t_view - arrived_wall) * 1e3, (t_decide - t_view) * 1e3,
                                               self._decide_compute_s * 1e3, (done - t_decide) * 1e3))
-        self._log_decision(frame, view)
+        self.journal.decision(frame, self.geometry, self.truth.get(frame.stamp_s), st.track_box, st.last_detections,
+                              self.trainee.cfg.score_threshold)
         if cmd.note:
             self._note(f"step {st.steps}: {cmd.note}")
         trained = annotated = asked = False
@@ -448,10 +425,7 @@ class Daemon:
         t_i = max(0.0, v.vehicle_time_s - t0)
         ap = await self._trainee(self._score) if trained else st.ap    # the weights changed only if a round ran
         rec = st.finish(cmd, t_i_s=t_i, ap=ap, trained=trained, annotated=annotated, asked=asked)
-        self.mlog.policy_step(self._now_ns(), index=rec.index, action=rec.action, t_i_s=rec.t_i_s,
-                              t_model_s=rec.t_model_s, t_elapsed_s=rec.t_elapsed_s, ap=rec.ap, p0=rec.p0,
-                              reward=rec.reward, clicks=rec.clicks, orbit=rec.orbit, angle=rec.angle,
-                              q_values=rec.q_values)
+        self.journal.step(rec)
         return rec
 
     async def _ask(self, frame: CameraFrame, view: np.ndarray) -> bool:
@@ -460,7 +434,7 @@ class Daemon:
         budget_wall_s = cfg.request_deadline_s / self.rate.rate
         self._say("flying", f"step {st.steps}: asking {', '.join(sorted(self.link.operators_online())) or 'nobody'} "
                             f"for a box ({cfg.request_deadline_s:g} s)")
-        sent_ns = self._now_ns()
+        sent_ns = self.journal.now_ns()
         self.result.requests_sent += 1
         result = await self.link.request(
             frame.jpeg, frame.width_px, frame.height_px, budget_wall_s, frame_stamp_s=frame.stamp_s,
@@ -468,13 +442,11 @@ class Daemon:
             detections=detections_px(self.geometry, *st.last_detections, self.trainee.cfg.score_threshold))
         rid = result.request_id or "none"
         if result.request_id is not None:
-            self.mlog.annotation_request(sent_ns, request_id=rid, deadline_ns=sent_ns + _ns(cfg.request_deadline_s),
-                                         frame_t_ns=_ns(frame.stamp_s), operators=sorted(self.link.operators_online()))
+            self.journal.request(sent_ns, rid, cfg.request_deadline_s, frame, self.link.operators_online())
         if result.answered:
             self.result.annotation_round_trip_s.append(result.elapsed_s)
         if result.outcome is Outcome.BOX:
-            self.mlog.annotation_reply(self._now_ns(), request_id=rid, operator=result.operator or "unknown",
-                                       status="accepted", box_px=list(result.box))
+            self.journal.reply(rid, result.operator, box_px=list(result.box))
             box_view = self.geometry.box_to_view(result.box)
             if box_view is None:
                 self._note(f"request {rid}: the box lies outside the trainee's view; not tracking")
@@ -484,22 +456,11 @@ class Daemon:
             await self._round(view, box_view)
             return True
         if result.outcome is Outcome.NO_TARGET:
-            self.mlog.annotation_reply(self._now_ns(), request_id=rid, operator=result.operator or "unknown",
-                                       status="accepted", no_target=True)
+            self.journal.reply(rid, result.operator, no_target=True)
             await self._tracker(st.answered, view, None)
             return False
         self._note(f"request {rid}: {result.outcome.value}; the mission goes on", "warning")
         return False
-
-    def _log_decision(self, frame: CameraFrame, view: np.ndarray) -> None:
-        truth = self.truth.get(frame.stamp_s)
-        g = self.geometry
-        shown = frame_detections(g, *self.stepper.last_detections, self.trainee.cfg.score_threshold)
-        track = self.stepper.track_box
-        self.mlog.camera_annotations(
-            _ns(frame.stamp_s), truth_box_px=None if truth is None or truth.box is None else list(truth.box),
-            tracked_box_px=None if track is None else g.box_to_frame(track).tolist(),
-            detection_boxes_px=[b.tolist() for b, _ in shown], detection_confidences=[c for _, c in shown])
 
     def save_detector(self) -> None:
         """Write the detector as it detects now (the scored weights: the average, by default)
