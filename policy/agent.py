@@ -339,38 +339,57 @@ def act_epsilon(path: str | Path) -> float:
     return float(value)
 
 
+def act_max_stays(path: str | Path) -> int:
+    """The most stays in a row the agent in ``path`` may make: its card's ``act_max_stays``
+    (chosen on validation scenes, docs/AGENTS.md "A cap on stays in a row"), 0 (no cap) when the
+    card has none. A bad value raises naming the card."""
+    value = read_card(path).get("act_max_stays", 0)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{card_path(path)}: act_max_stays must be an integer ≥ 0, got {value!r}")
+    return value
+
+
 class AgentPolicy:
     """Greedy action from a network (:func:`build_net`), the LSTM state carried between calls; a
     w_n-conditioned network is run at ``w_n``. With ``epsilon`` > 0, ε-greedy: a uniform action
-    with probability ε (the recurrent state still sees every step)."""
+    with probability ε (the recurrent state still sees every step). With ``max_stays`` > 0, after
+    that many stays in a row the stay is masked for one step (the best other action is taken), a
+    guard applied when acting, never in training."""
 
-    def __init__(self, net: RecurrentQNet, w_n: float = 0.0, epsilon: float = 0.0, seed: int = 0):
+    def __init__(self, net: RecurrentQNet, w_n: float = 0.0, epsilon: float = 0.0, seed: int = 0,
+                 max_stays: int = 0):
         self.net = net.eval()
         if not 0.0 <= float(w_n) <= 1.0:
             raise ValueError(f"AgentPolicy: w_n must lie in [0, 1], got {w_n}")
         if not 0.0 <= float(epsilon) <= 1.0:
             raise ValueError(f"AgentPolicy: epsilon must lie in [0, 1], got {epsilon}")
-        self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
+        if isinstance(max_stays, bool) or not isinstance(max_stays, int) or max_stays < 0:
+            raise ValueError(f"AgentPolicy: max_stays must be an integer ≥ 0 (0: no cap), got {max_stays!r}")
+        self.w_n, self.epsilon, self.seed, self.max_stays = float(w_n), float(epsilon), int(seed), max_stays
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 
     @staticmethod
     def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float | None = None,
-                        seed: int = 0) -> "AgentPolicy":
+                        seed: int = 0, max_stays: int | None = None) -> "AgentPolicy":
         """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network,
-        ``epsilon`` None the card's ``act_epsilon`` (:func:`act_epsilon`)."""
+        ``epsilon`` None the card's ``act_epsilon`` (:func:`act_epsilon`), ``max_stays`` None the
+        card's ``act_max_stays`` (:func:`act_max_stays`)."""
         net, _ = load_agent(path)
         if w_n is None:
             w_n = float(read_card(path).get("w_n", 0.0) or 0.0)
         if epsilon is None:
             epsilon = act_epsilon(path)
-        return AgentPolicy(net, w_n, epsilon, seed)
+        if max_stays is None:
+            max_stays = act_max_stays(path)
+        return AgentPolicy(net, w_n, epsilon, seed, max_stays)
 
     def reset(self) -> None:
         """A new episode: forget the recurrent state; the ε draws start again from ``seed``, so an
         episode's actions do not depend on the episodes played before it."""
         self.state = None
         self.prev_action = -1
+        self.stays = 0
         self.q_values: np.ndarray | None = None
         self.rng = np.random.default_rng(self.seed)
 
@@ -382,7 +401,9 @@ class AgentPolicy:
             q, self.state = self.net(view, position, self.state, wn=self._wn, prev_action=prev)
         self.q_values = q[0, 0].numpy().copy()
         stay_ok = not self.net.cfg.mask_idle_stay or stay_allowed(obs["view"])
+        stay_ok = stay_ok and not (self.max_stays and self.stays >= self.max_stays)
         explore = self.epsilon > 0.0 and self.rng.random() < self.epsilon
         action = choose_action(self.q_values, stay_ok, explore, self.rng)
         self.prev_action = action
+        self.stays = self.stays + 1 if action == STAY else 0
         return action

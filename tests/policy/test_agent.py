@@ -225,3 +225,29 @@ def test_a_masked_agent_never_stays_without_a_tracked_box(tmp_path):
     assert STAY not in {wild(no_box) for _ in range(200)} and STAY in {wild(boxed) for _ in range(200)}
     path = save_agent(tmp_path / "masked.pt", _stay_loving(True))
     assert AgentPolicy.from_checkpoint(path)(no_box) == REQUEST   # the mask travels with the agent's file
+
+
+def test_a_stay_cap_masks_the_stay_after_k_in_a_row_and_travels_on_the_card(tmp_path):
+    from flight.timing import REQUEST, STAY
+    from policy.agent import act_max_stays
+
+    obs = {"view": np.zeros((84, 84, 5), np.uint8), "position": np.array([0.1, 0.5], np.float32)}
+    assert [AgentPolicy(_stay_loving(False))(obs) for _ in range(5)] == [STAY] * 5      # no cap: it idles on
+    capped = AgentPolicy(_stay_loving(False), max_stays=3)
+    run = [capped(obs) for _ in range(8)]
+    assert run == [STAY, STAY, STAY, REQUEST, STAY, STAY, STAY, REQUEST]    # the count starts again after
+    capped.reset()
+    assert [capped(obs) for _ in range(4)] == run[:4]                       # and at a new episode
+    path = save_agent(tmp_path / "agent.pt", _stay_loving(False))
+    assert act_max_stays(path) == 0 and AgentPolicy.from_checkpoint(path).max_stays == 0
+    card = path.with_suffix(".json")                 # save_agent writes no card: the export does
+    card.write_text(json.dumps({"act_max_stays": 2}))
+    from_card = AgentPolicy.from_checkpoint(path)
+    assert [from_card(obs) for _ in range(3)] == [STAY, STAY, REQUEST]
+    assert AgentPolicy.from_checkpoint(path, max_stays=0).max_stays == 0     # the caller's word wins
+    for bad in (-1, 2.5, True, "3"):
+        card.write_text(json.dumps({**json.loads(card.read_text()), "act_max_stays": bad}))
+        with pytest.raises(ValueError, match="act_max_stays must be an integer"):
+            AgentPolicy.from_checkpoint(path)
+        with pytest.raises(ValueError, match="max_stays must be an integer"):
+            AgentPolicy(_stay_loving(False), max_stays=bad)
