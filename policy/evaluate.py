@@ -29,7 +29,7 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from logs.files import atomic_write
@@ -152,10 +152,13 @@ def check_agents(present: dict[str, Path]) -> list[str]:
 
 
 def episode_identity(row: Row, scene_seed: int, seconds: float, agent_sha256: str | None,
-                     world_version: str, trainee_sha256: str, agent_epsilon: float | None = None) -> dict:
-    """Everything an episode's trace depends on: an episode on disk with the same identity is not run again."""
+                     world_version: str, trainee_sha256: str, agent_epsilon: float | None = None,
+                     agent_max_stays: int = 0) -> dict:
+    """Everything an episode's trace depends on: an episode on disk with the same identity is not
+    run again. An agent's stay cap (its card's ``act_max_stays``) is named only when it has one, so
+    the episodes of an uncapped agent keep the identity they had before caps existed."""
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
-            "agent_epsilon": agent_epsilon,
+            "agent_epsilon": agent_epsilon, **({"agent_max_stays": int(agent_max_stays)} if agent_max_stays else {}),
             "platform": row.platform, "w_n": row.w_n, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "policy_seed": int(scene_seed), "world_version": world_version, "trainee_sha256": trainee_sha256,
             "trainee": trainee_settings(),
@@ -197,13 +200,15 @@ def _policy(ident: dict, agent_path: str | None, agent_blob: bytes | None, env=N
         return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"], w_n=ident["w_n"],
                            env=env)
     epsilon = ident.get("agent_epsilon") or 0.0     # explicit: a Ray task carries the file, not its card
-    key = (ident["agent_sha256"], ident["w_n"], epsilon)
+    max_stays = ident.get("agent_max_stays", 0)
+    key = (ident["agent_sha256"], ident["w_n"], epsilon, max_stays)
     if key not in _AGENTS:
         if agent_blob is not None:          # a Ray worker, perhaps on another machine: the file came with the task
             agent_path = os.path.join(tempfile.gettempdir(), f"curiosity-agent-{ident['agent_sha256']}.pt")
             if not os.path.exists(agent_path):
                 atomic_write(agent_path, agent_blob)
-        _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"], epsilon=epsilon)
+        _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"], epsilon=epsilon,
+                                   agent_max_stays=max_stays)
     return _AGENTS[key]
 
 
@@ -305,6 +310,8 @@ class AgentSet:
     world_version: str
     trainee_sha256: str
     """sha256 of the trainee's base weights."""
+    max_stays: dict[str, int] = field(default_factory=dict)
+    """Key -> the agent's stay cap (its card's ``act_max_stays``, policy.agent.act_max_stays; 0: none)."""
 
 
 def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> AgentSet:
@@ -321,9 +328,10 @@ def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> Ag
     warnings = check_agents(present)
     for w in warnings:
         print(f"{tool}: warning: {w}", file=sys.stderr)
-    from policy.agent import act_epsilon
+    from policy.agent import act_epsilon, act_max_stays
     return AgentSet(present, missing, warnings, {key: _sha256(path) for key, path in present.items()},
-                    {key: act_epsilon(path) for key, path in present.items()}, world_version(), _sha256(BASE_WEIGHTS))
+                    {key: act_epsilon(path) for key, path in present.items()}, world_version(), _sha256(BASE_WEIGHTS),
+                    {key: act_max_stays(path) for key, path in present.items()})
 
 
 @dataclass
@@ -355,7 +363,8 @@ def run_env_episodes(out: Path, rows, seeds: tuple[int, ...], seconds: float, ag
             continue
         for seed in seeds:
             ident = episode_identity(row, seed, seconds, agents.sha256.get(row.policy), agents.world_version,
-                                     agents.trainee_sha256, agents.epsilon.get(row.policy))
+                                     agents.trainee_sha256, agents.epsilon.get(row.policy),
+                                     agents.max_stays.get(row.policy, 0))
             saved = read_episode(episode_path(out, row.key, seed))
             if saved is not None and saved["config"] == ident:
                 traces[row.key][seed] = Trace.from_json(saved["trace"])

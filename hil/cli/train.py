@@ -59,14 +59,18 @@ def add_parser(sub) -> None:
         "'curiosity train plot DIR' draws DIR/training.png from a run's metrics; 'curiosity train checks DIR' "
         "prints its validation checks against the heuristic. 'curiosity train ship DIR "
         "--as NAME' writes the run's best agent (by validation) in half precision with its card to "
-        "policy/checkpoints/agent_NAME.pt, where curiosity rollout --policy and the daemon take it.",
+        "policy/checkpoints/agent_NAME.pt, where curiosity rollout --policy and the daemon take it; "
+        "'curiosity train cap AGENT.pt --max-stays K' sets a shipped agent's stay cap on its card.",
         epilog="examples: curiosity train --platform A --wn 0 --steps 200000 --out out/train/A_wn0 | "
                "curiosity train --resume out/train/A_wn0 --steps 300000 | curiosity train plot out/train/A_wn0 | "
-               "curiosity train ship out/train/A_wn0 --as A_wn0")
-    p.add_argument("what", nargs="?", choices=["plot", "ship", "checks"],
+               "curiosity train ship out/train/A_wn0 --as A_wn0 | "
+               "curiosity train cap policy/checkpoints/agent_A_wn0.3.pt --max-stays 10")
+    p.add_argument("what", nargs="?", choices=["plot", "ship", "checks", "cap"],
                    help="plot: draw the training curves of the run in DIR; ship: copy its agent to policy/checkpoints; "
-                   "checks: print its validation checks as multiples of the heuristic's (--json: one line each)")
-    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot, ship or read the checks of")
+                   "checks: print its validation checks as multiples of the heuristic's (--json: one line each); "
+                   "cap: set the stay cap (--max-stays) of the shipped agent file given as DIR")
+    p.add_argument("dir", nargs="?", type=Path, help="the run directory to plot, ship or read the checks of "
+                   "(with cap: a shipped agent file)")
     p.add_argument("--as", dest="ship_as", default=None, metavar="NAME",
                    help="with ship: the shipped name, policy/checkpoints/agent_NAME.pt (e.g. A_wn0, B_wn0, A_cond)")
     p.add_argument("--which", default="best", metavar="best|agent|STEP",
@@ -76,6 +80,10 @@ def add_parser(sub) -> None:
                    help="with ship: the agent acts ε-greedily with this ε wherever it runs (its card's "
                    "act_epsilon; default 0, greedy). Choose it on validation scenes "
                    "(scripts/validate_agents.py --epsilon)")
+    p.add_argument("--max-stays", type=int, default=None, metavar="K",
+                   help="with ship or cap: after K stays in a row the agent does not stay for one step (its card's "
+                   "act_max_stays, read wherever it runs; 0, the default with ship, is no cap). Choose it on "
+                   "validation scenes (docs/AGENTS.md, 'A cap on stays in a row')")
     p.add_argument("--ship-dir", type=Path, default=None, help="with ship: where to write (default policy/checkpoints)")
     p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
                    "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
@@ -130,6 +138,16 @@ def run(args) -> int:
             raise UsageError(f"{args.dir}: no validation check yet (the first comes after --eval-every env steps)")
         print("\n".join(json.dumps(r) for r in rows) if args.json else format_checks(rows))
         return 0
+    if args.what == "cap":
+        from policy.train.export import set_max_stays
+        if args.dir is None or args.max_stays is None:
+            raise UsageError("train cap needs a shipped agent and the cap: curiosity train cap AGENT.pt --max-stays K")
+        try:
+            card = set_max_stays(args.dir, args.max_stays)
+        except (FileNotFoundError, ValueError) as exc:
+            raise UsageError(str(exc)) from None
+        print(f"{card}: act_max_stays {args.max_stays}" + (" (no cap)" if args.max_stays == 0 else ""))
+        return 0
     if args.what == "ship":
         import re
 
@@ -138,7 +156,7 @@ def run(args) -> int:
             raise UsageError("train ship needs the run directory and a name: curiosity train ship DIR --as A_wn0")
         try:
             dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which,
-                              args.epsilon)
+                              args.epsilon, args.max_stays or 0)
         except (FileNotFoundError, ValueError) as exc:
             raise UsageError(str(exc)) from None
         print(f"shipped {agent_file(args.dir, args.which)} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "

@@ -102,12 +102,36 @@ def agent_file(run_dir: str | Path, which: str) -> Path:
     return src
 
 
-def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsilon: float = 0.0) -> Path:
+def _check_max_stays(max_stays) -> int:
+    if isinstance(max_stays, bool) or not isinstance(max_stays, int) or max_stays < 0:
+        raise ValueError(f"max_stays must be an integer ≥ 0 (0: no cap), got {max_stays!r}")
+    return max_stays
+
+
+def set_max_stays(agent: str | Path, max_stays: int) -> Path:
+    """Set a shipped agent's stay cap (its card's ``act_max_stays``, read by
+    policy.agent.act_max_stays wherever the agent runs), the change noted on the card with the
+    commit it was made at; the agent's file is not touched. The card's path."""
+    max_stays = _check_max_stays(max_stays)
+    agent = Path(agent)
+    if not agent.is_file() or not card_path(agent).is_file():
+        raise FileNotFoundError(f"{agent}: no agent file with its card (a shipped agent: policy/checkpoints/agent_NAME.pt)")
+    card = json.loads(card_path(agent).read_text())
+    card["act_max_stays"] = max_stays
+    card.setdefault("act_changes", []).append({"act_max_stays": max_stays, "commit": commit()})
+    atomic_write(card_path(agent), (json.dumps(card, indent=1, default=float) + "\n").encode())
+    return card_path(agent)
+
+
+def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsilon: float = 0.0,
+               max_stays: int = 0) -> Path:
     """Write run ``run_dir``'s ``which`` agent (:func:`agent_file`) to ``dest`` in half precision,
-    its card beside it with where it came from and the ε it acts with (``act_epsilon``, read by
-    policy.agent.act_epsilon wherever the agent runs); the path written."""
+    its card beside it with where it came from, the ε it acts with (``act_epsilon``, read by
+    policy.agent.act_epsilon wherever the agent runs) and its stay cap (``act_max_stays``); the
+    path written."""
     if not (isinstance(epsilon, (int, float)) and 0.0 <= epsilon <= 1.0):
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
+    max_stays = _check_max_stays(max_stays)
     run_dir, dest = Path(run_dir), Path(dest)
     src = agent_file(run_dir, which)
     net, _ = load_agent(src)
@@ -117,6 +141,7 @@ def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsil
         card.update(provenance(card.get("config", {})))
         card["shipped"]["provenance"] = "trainee and demonstrator not on the run's card: the defaults at shipping"
     card["act_epsilon"] = float(epsilon)
+    card["act_max_stays"] = max_stays
     dest.parent.mkdir(parents=True, exist_ok=True)
     export_agent(dest, net, card, half=True)
     size = dest.stat().st_size

@@ -170,3 +170,10 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
     rc, stdout, _ = _run(args, capsys)
     assert rc == 0 and "0 missions flown now (0 failed), 1 already on disk" in stdout
     assert (out / "flight.md").read_text() == md and log.stat().st_mtime_ns == log_mtime
+
+
+def test_a_capped_agents_missions_are_flown_again_and_an_uncapped_ones_kept():
+    row = ROW_BY_KEY["agent_A_on_A"]
+    plain = mission_identity(row, 0, 30.0, 3.0, 0.9, "sha", "w1", "t1", 0.0)
+    assert "agent_max_stays" not in plain and plain == mission_identity(row, 0, 30.0, 3.0, 0.9, "sha", "w1", "t1", 0.0, 0)
+    assert mission_identity(row, 0, 30.0, 3.0, 0.9, "sha", "w1", "t1", 0.0, 10)["agent_max_stays"] == 10

@@ -248,6 +248,24 @@ def test_ray_tasks_give_the_process_pools_traces(tmp_path, capsys):
     assert (tmp_path / "ray" / "traces.csv").read_text() == (tmp_path / "pool" / "traces.csv").read_text()
 
 
+def test_an_agents_stay_cap_comes_from_its_card_and_is_part_of_each_episodes_identity(tmp_path):
+    from policy.agent import AgentPolicy
+    from policy.evaluate import ROW_BY_KEY, _policy, episode_identity, load_agents
+    folder = _agents(tmp_path / "agents")
+    card = folder / "agent_A_wn0.json"
+    card.write_text(card.read_text().replace('"network"', '"act_max_stays": 5, "network"'))
+    agents = load_agents(folder)
+    assert agents.max_stays["A"] == 5 and agents.max_stays["B"] == 0
+    row = ROW_BY_KEY["agent_A_on_A"]
+    args = (row, 3, 6.0, agents.sha256["A"], agents.world_version, agents.trainee_sha256, 0.0)
+    capped = episode_identity(*args, agents.max_stays["A"])
+    assert capped["agent_max_stays"] == 5 and capped != episode_identity(*args)
+    assert "agent_max_stays" not in episode_identity(*args, 0)      # an uncapped agent's episodes keep their identity
+    policy = _policy(capped, str(agents.present["A"]), None)
+    assert isinstance(policy, AgentPolicy) and policy.max_stays == 5
+    assert _policy(episode_identity(*args), str(agents.present["A"]), None).max_stays == 0   # the identity's word
+
+
 def test_an_agent_acts_with_its_cards_epsilon_and_the_epsilon_is_part_of_each_episodes_identity(tmp_path):
     from policy.agent import AgentPolicy
     from policy.evaluate import ROW_BY_KEY, _policy, episode_identity, load_agents

@@ -167,3 +167,33 @@ def test_the_card_names_a_demonstrator_that_steps_inward_sooner():
         "moves), a radial step after every 3 orbital steps")
     with pytest.raises(ValueError, match="demo_orbit_steps must be a non-negative integer"):
         TrainConfig(demo_orbit_steps=-1)
+
+
+def test_cap_sets_a_shipped_agents_stay_cap_on_its_card_and_leaves_its_file(tmp_path):
+    import hashlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    torch.manual_seed(4)
+    run = tmp_path / "run"
+    export_agent(run / "best.pt", CuriosityNet(network_config("tiny")).eval(), {"platform": "A", "w_n": 0.3})
+    exe = str(Path(sys.executable).parent / "curiosity")
+    r = subprocess.run([exe, "train", "ship", str(run), "--as", "A_wn0.3", "--max-stays", "4",
+                        "--ship-dir", str(tmp_path / "ship")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    shipped = tmp_path / "ship" / "agent_A_wn0.3.pt"
+    assert read_card(shipped)["act_max_stays"] == 4 and AgentPolicy.from_checkpoint(shipped).max_stays == 4
+    before = hashlib.sha256(shipped.read_bytes()).hexdigest()
+    r = subprocess.run([exe, "train", "cap", str(shipped), "--max-stays", "10"], capture_output=True, text=True)
+    assert r.returncode == 0 and "act_max_stays 10" in r.stdout, r.stderr
+    card = read_card(shipped)
+    assert card["act_max_stays"] == 10 and card["act_changes"][-1]["act_max_stays"] == 10
+    assert AgentPolicy.from_checkpoint(shipped).max_stays == 10
+    assert hashlib.sha256(shipped.read_bytes()).hexdigest() == before          # the weights are not touched
+    for args, said in ((["cap", str(shipped), "--max-stays", "-1"], "integer ≥ 0"),
+                       (["cap", str(shipped)], "--max-stays K"),
+                       (["cap", str(tmp_path / "none.pt"), "--max-stays", "3"], "no agent file with its card")):
+        r = subprocess.run([exe, "train", *args], capture_output=True, text=True)
+        assert r.returncode == 2 and said in r.stderr, (args, r.stderr)
+    assert read_card(shipped)["act_max_stays"] == 10                            # a refused change changes nothing
