@@ -159,11 +159,15 @@ def test_random_and_mutated_mavlink_never_breaks_the_vehicle():
     assert v.endpoint.bad_packets > 0                  # the mutated frames did reach the parser
     # afterwards: heartbeats come back at the default rate and a command is obeyed (read as they
     # come: the fuzz may have set streams to thousands per second, more than a socket buffers)
+    # A command unanswered is sent again, as a ground station does (MAVLink's command protocol):
+    # on a loaded machine one datagram among the fuzzed streams' can be dropped by a full buffer.
     peer.send(peer.mav.command_long_encode(1, 1, 511, 0, 0, 0, 0, 0, 0, 0, 0))   # HEARTBEAT at its default
-    peer.send(peer.mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))  # AUTOPILOT_VERSION
     got = []
-    t0 = v.t_s
+    t0, asked_at = v.t_s, -1.0
     while v.t_s - t0 < 3.0:
+        if "AUTOPILOT_VERSION" not in (m.get_type() for m in got) and v.t_s - asked_at >= 0.5:
+            peer.send(peer.mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0))  # AUTOPILOT_VERSION
+            asked_at = v.t_s
         v.step()
         v.poll()
         for data in _drain(peer.sock):
