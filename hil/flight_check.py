@@ -91,9 +91,9 @@ def mission_identity(row, scene_seed: int, seconds: float, speed: float, click_s
     """Everything a flown mission depends on: a mission on disk with the same identity is not flown
     again. The daemon acts with the ε and the stay cap of the agent's card (``agent_epsilon``;
     ``agent_max_stays``, named only when there is a cap, as in policy.evaluate.episode_identity)."""
-    from policy.evaluate import trainee_settings
+    from policy.evaluate import max_stays_field, trainee_settings
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
-            "agent_epsilon": agent_epsilon, **({"agent_max_stays": int(agent_max_stays)} if agent_max_stays else {}),
+            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays),
             "platform": row.platform, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "speed": float(speed), "click_s": float(click_s), "end_on_win": False,
             "world_version": world_version, "trainee_sha256": trainee_sha256, "trainee": trainee_settings()}

@@ -339,14 +339,18 @@ def act_epsilon(path: str | Path) -> float:
     return float(value)
 
 
+def check_max_stays(value, name: str = "max_stays") -> int:
+    """``value`` as a stay cap (an integer ≥ 0, 0: no cap); anything else raises naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"{name} must be an integer ≥ 0 (0: no cap), got {value!r}")
+    return value
+
+
 def act_max_stays(path: str | Path) -> int:
     """The most stays in a row the agent in ``path`` may make: its card's ``act_max_stays``
     (chosen on validation scenes, docs/AGENTS.md "A cap on stays in a row"), 0 (no cap) when the
     card has none. A bad value raises naming the card."""
-    value = read_card(path).get("act_max_stays", 0)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise ValueError(f"{card_path(path)}: act_max_stays must be an integer ≥ 0, got {value!r}")
-    return value
+    return check_max_stays(read_card(path).get("act_max_stays", 0), f"{card_path(path)}: act_max_stays")
 
 
 class AgentPolicy:
@@ -363,9 +367,8 @@ class AgentPolicy:
             raise ValueError(f"AgentPolicy: w_n must lie in [0, 1], got {w_n}")
         if not 0.0 <= float(epsilon) <= 1.0:
             raise ValueError(f"AgentPolicy: epsilon must lie in [0, 1], got {epsilon}")
-        if isinstance(max_stays, bool) or not isinstance(max_stays, int) or max_stays < 0:
-            raise ValueError(f"AgentPolicy: max_stays must be an integer ≥ 0 (0: no cap), got {max_stays!r}")
-        self.w_n, self.epsilon, self.seed, self.max_stays = float(w_n), float(epsilon), int(seed), max_stays
+        self.max_stays = check_max_stays(max_stays, "AgentPolicy: max_stays")
+        self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 

@@ -158,11 +158,17 @@ def episode_identity(row: Row, scene_seed: int, seconds: float, agent_sha256: st
     run again. An agent's stay cap (its card's ``act_max_stays``) is named only when it has one, so
     the episodes of an uncapped agent keep the identity they had before caps existed."""
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
-            "agent_epsilon": agent_epsilon, **({"agent_max_stays": int(agent_max_stays)} if agent_max_stays else {}),
+            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays),
             "platform": row.platform, "w_n": row.w_n, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "policy_seed": int(scene_seed), "world_version": world_version, "trainee_sha256": trainee_sha256,
             "trainee": trainee_settings(),
             **({"teacher_sha256": teacher_sha256()} if row.policy == "oracle" else {})}
+
+
+def max_stays_field(agent_max_stays: int) -> dict:
+    """The identity's ``agent_max_stays``, present only for a capped agent (0: none), so that what
+    was run before caps existed keeps its identity (episodes here, missions in hil.flight_check)."""
+    return {"agent_max_stays": int(agent_max_stays)} if agent_max_stays else {}
 
 
 def trainee_settings() -> dict:

@@ -18,7 +18,7 @@ import subprocess
 from pathlib import Path
 
 from logs.files import atomic_write
-from policy.agent import card_path, load_agent, save_agent
+from policy.agent import card_path, check_max_stays, load_agent, save_agent
 from policy.qnet import RecurrentQNet
 
 SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
@@ -79,8 +79,12 @@ def export_agent(path: str | Path, net: RecurrentQNet, card: dict, half: bool = 
     path.parent.mkdir(parents=True, exist_ok=True)
     save_agent(path, net, meta={k: card[k] for k in ("platform", "w_n", "wn_range", "env_steps") if k in card},
                half=half)
-    atomic_write(card_path(path), (json.dumps(card, indent=1, default=float) + "\n").encode())
+    _write_card(path, card)
     return path
+
+
+def _write_card(agent: Path, card: dict) -> None:
+    atomic_write(card_path(agent), (json.dumps(card, indent=1, default=float) + "\n").encode())
 
 
 def agent_file(run_dir: str | Path, which: str) -> Path:
@@ -102,24 +106,18 @@ def agent_file(run_dir: str | Path, which: str) -> Path:
     return src
 
 
-def _check_max_stays(max_stays) -> int:
-    if isinstance(max_stays, bool) or not isinstance(max_stays, int) or max_stays < 0:
-        raise ValueError(f"max_stays must be an integer ≥ 0 (0: no cap), got {max_stays!r}")
-    return max_stays
-
-
 def set_max_stays(agent: str | Path, max_stays: int) -> Path:
     """Set a shipped agent's stay cap (its card's ``act_max_stays``, read by
     policy.agent.act_max_stays wherever the agent runs), the change noted on the card with the
     commit it was made at; the agent's file is not touched. The card's path."""
-    max_stays = _check_max_stays(max_stays)
+    max_stays = check_max_stays(max_stays)
     agent = Path(agent)
     if not agent.is_file() or not card_path(agent).is_file():
         raise FileNotFoundError(f"{agent}: no agent file with its card (a shipped agent: policy/checkpoints/agent_NAME.pt)")
     card = json.loads(card_path(agent).read_text())
     card["act_max_stays"] = max_stays
     card.setdefault("act_changes", []).append({"act_max_stays": max_stays, "commit": commit()})
-    atomic_write(card_path(agent), (json.dumps(card, indent=1, default=float) + "\n").encode())
+    _write_card(agent, card)
     return card_path(agent)
 
 
@@ -131,7 +129,7 @@ def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsil
     path written."""
     if not (isinstance(epsilon, (int, float)) and 0.0 <= epsilon <= 1.0):
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
-    max_stays = _check_max_stays(max_stays)
+    max_stays = check_max_stays(max_stays)
     run_dir, dest = Path(run_dir), Path(dest)
     src = agent_file(run_dir, which)
     net, _ = load_agent(src)
