@@ -81,12 +81,14 @@ class RawPeer:
             m.rx_monotonic = now
         return msgs
 
-    def drain(self) -> list:
-        """Everything already in the socket, read without waiting (also kept in ``inbox``). A fixed
+    def drain(self, max_s: float = 0.5) -> list:
+        """What is in the socket, read without waiting (also kept in ``inbox``), for at most
+        ``max_s``: a vehicle thread sending as fast as this reads never leaves it empty. A fixed
         short :meth:`collect` can fall behind a vehicle stepped flat out on a loaded machine, and a
         full socket drops the newest datagrams: the very message a test is waiting for."""
         out = []
-        while True:
+        deadline = time.monotonic() + max_s
+        while time.monotonic() < deadline:
             try:
                 data, _ = self.sock.recvfrom(65535, socket.MSG_DONTWAIT)
             except (BlockingIOError, TimeoutError):  # nothing left (the socket has a timeout)

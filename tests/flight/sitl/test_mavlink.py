@@ -46,9 +46,11 @@ def test_timestamps_are_sim_time(sitl):
     v, peer = sitl
     peer.drain()  # what queued before the test: its read time says nothing of when it was sent
     peer.inbox.clear()
-    a = peer.wait_for("ATTITUDE")
-    b = peer.wait_for("ATTITUDE", lambda m: m.time_boot_ms > a.time_boot_ms + 3000)
-    # both ends timed on receipt, so neither the test's own work nor a late read biases the ratio
+    first = peer.wait_for("ATTITUDE")      # may have waited in the socket: its receipt time is late
+    a = peer.wait_for("ATTITUDE", lambda m: m.time_boot_ms > first.time_boot_ms)
+    b = peer.wait_for("ATTITUDE", lambda m: m.time_boot_ms > a.time_boot_ms + 10_000)
+    # both ends timed on receipt while the test was already reading, and 1 wall second apart, so a
+    # reader scheduled late on a loaded machine (a tenth of a second) moves the ratio by about 10 %
     ratio = (b.time_boot_ms - a.time_boot_ms) / 1000.0 / (b.rx_monotonic - a.rx_monotonic)
     assert 6.0 < ratio < 12.0, f"sim/wall {ratio:.1f} at speed 10"
     assert abs(b.time_boot_ms / 1000.0 - v.t_s) < 1.0
