@@ -121,10 +121,24 @@ def free_endpoint(host: str = "127.0.0.1") -> str:
     Zenoh 1.x does not tell a session which port a ``:0`` listener got, so the port is picked
     here; another process could take it before Zenoh binds it, in which case opening fails loudly
     and the caller picks again (:func:`open_listening_session` does).
+    A port is never handed out twice by one process: the OS may give a just-closed port back on
+    the next call, before whoever it was for has bound it (a whole-mission test once got the SITL's
+    and the daemon's endpoints on one port, and the daemon could not listen).
     """
+    while True:
+        port = _os_free_port(host)
+        if (host, port) not in _HANDED_OUT:
+            _HANDED_OUT.add((host, port))
+            return f"tcp/{host}:{port}"
+
+
+_HANDED_OUT: set[tuple[str, int]] = set()   # (host, port) given by free_endpoint in this process
+
+
+def _os_free_port(host: str) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind((host, 0))
-        return f"tcp/{host}:{sock.getsockname()[1]}"
+        return sock.getsockname()[1]
 
 
 def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),

@@ -78,11 +78,15 @@ def steps_logged(path):
         return []
 
 
-def wait_for(predicate, timeout_s, what):
+def wait_for(predicate, timeout_s, what, procs=()):
+    """Until ``predicate()``; fails at once, with its log, if one of ``procs`` has exited."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if predicate():
             return
+        for p in procs:
+            if p.proc.poll() is not None:
+                raise AssertionError(f"{p.name} exited while waiting for {what}:\n{p.log_path.read_text()[-3000:]}")
         time.sleep(0.25)
     raise AssertionError(f"timed out waiting for {what}")
 
@@ -107,7 +111,7 @@ def test_a_whole_mission(tmp_path):
             pump = threading.Thread(target=daemon.pump, args=(False,), daemon=True)
             pump.start()
             # phase 1: no operator
-            wait_for(lambda: len(steps_logged(log_path)) >= 6, 120, "six steps without an operator")
+            wait_for(lambda: len(steps_logged(log_path)) >= 6, 120, "six steps without an operator", procs)
             assert chaos.requests == [], "a request was sent with no operator online"
             skipped = [m for _, m in read_log(log_path, topics=("/log",)).messages["/log"]
                        if "no operator online" in m["message"]]

@@ -24,6 +24,17 @@ def test_bad_endpoints_are_refused(endpoint):
         check_endpoint(endpoint)
 
 
+def test_free_endpoint_never_hands_out_one_port_twice(monkeypatch):
+    """The OS may give a just-closed port back on the next bind; which port it picks cannot be
+    forced, so the OS's answers are replaced here by a fixed sequence that repeats one."""
+    import hil.link.session as session
+    answers = iter([41001, 41001, 41002, 41001, 41003])
+    monkeypatch.setattr(session, "_os_free_port", lambda host: next(answers))
+    monkeypatch.setattr(session, "_HANDED_OUT", set())
+    assert [free_endpoint() for _ in range(3)] == ["tcp/127.0.0.1:41001", "tcp/127.0.0.1:41002",
+                                                   "tcp/127.0.0.1:41003"]
+
+
 def test_sessions_close_on_exit_and_need_an_endpoint():
     with open_listening_session() as (listener, endpoint):
         assert endpoint.startswith("tcp/127.0.0.1:")
