@@ -58,7 +58,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from flight.timing import STAY
+from flight.timing import REQUEST, STAY
 from logs.files import atomic_write
 from perception.weights import check_state, read_checked
 from policy.cached import POOLS, CachedNet, feature_dim
@@ -339,6 +339,10 @@ def act_epsilon(path: str | Path) -> float:
     return float(value)
 
 
+BREAKS = ("any", "move")
+"""What an agent does when its stay cap binds (``AgentPolicy``'s ``break_with``)."""
+
+
 def check_max_stays(value, name: str = "max_stays") -> int:
     """``value`` as a stay cap (an integer ≥ 0, 0: no cap); anything else raises naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
@@ -357,24 +361,28 @@ class AgentPolicy:
     """Greedy action from a network (:func:`build_net`), the LSTM state carried between calls; a
     w_n-conditioned network is run at ``w_n``. With ``epsilon`` > 0, ε-greedy: a uniform action
     with probability ε (the recurrent state still sees every step). With ``max_stays`` > 0, after
-    that many stays in a row the stay is masked for one step (the best other action is taken), a
-    guard applied when acting, never in training."""
+    that many stays in a row the stay is masked for one step, a guard applied when acting, never in
+    training: ``break_with`` "any" takes the best other action, "move" the best of the four moves
+    (the request masked too: a loop broken by "any" asks every K + 1 steps, docs/AGENTS.md)."""
 
     def __init__(self, net: RecurrentQNet, w_n: float = 0.0, epsilon: float = 0.0, seed: int = 0,
-                 max_stays: int = 0):
+                 max_stays: int = 0, break_with: str = "any"):
         self.net = net.eval()
         if not 0.0 <= float(w_n) <= 1.0:
             raise ValueError(f"AgentPolicy: w_n must lie in [0, 1], got {w_n}")
         if not 0.0 <= float(epsilon) <= 1.0:
             raise ValueError(f"AgentPolicy: epsilon must lie in [0, 1], got {epsilon}")
         self.max_stays = check_max_stays(max_stays, "AgentPolicy: max_stays")
+        if break_with not in BREAKS:
+            raise ValueError(f"AgentPolicy: break_with must be one of {BREAKS}, got {break_with!r}")
+        self.break_with = break_with
         self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 
     @staticmethod
     def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float | None = None,
-                        seed: int = 0, max_stays: int | None = None) -> "AgentPolicy":
+                        seed: int = 0, max_stays: int | None = None, break_with: str = "any") -> "AgentPolicy":
         """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network,
         ``epsilon`` None the card's ``act_epsilon`` (:func:`act_epsilon`), ``max_stays`` None the
         card's ``act_max_stays`` (:func:`act_max_stays`)."""
@@ -385,7 +393,7 @@ class AgentPolicy:
             epsilon = act_epsilon(path)
         if max_stays is None:
             max_stays = act_max_stays(path)
-        return AgentPolicy(net, w_n, epsilon, seed, max_stays)
+        return AgentPolicy(net, w_n, epsilon, seed, max_stays, break_with)
 
     def reset(self) -> None:
         """A new episode: forget the recurrent state; the ε draws start again from ``seed``, so an
@@ -404,9 +412,13 @@ class AgentPolicy:
             q, self.state = self.net(view, position, self.state, wn=self._wn, prev_action=prev)
         self.q_values = q[0, 0].numpy().copy()
         stay_ok = not self.net.cfg.mask_idle_stay or stay_allowed(obs["view"])
-        stay_ok = stay_ok and not (self.max_stays and self.stays >= self.max_stays)
+        capped = bool(self.max_stays and self.stays >= self.max_stays)
         explore = self.epsilon > 0.0 and self.rng.random() < self.epsilon
-        action = choose_action(self.q_values, stay_ok, explore, self.rng)
+        if capped and self.break_with == "move":
+            moves = self.q_values[REQUEST + 1:]
+            action = REQUEST + 1 + int(self.rng.integers(len(moves)) if explore else np.argmax(moves))
+        else:
+            action = choose_action(self.q_values, stay_ok and not capped, explore, self.rng)
         self.prev_action = action
         self.stays = self.stays + 1 if action == STAY else 0
         return action

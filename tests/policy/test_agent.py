@@ -228,7 +228,7 @@ def test_a_masked_agent_never_stays_without_a_tracked_box(tmp_path):
 
 
 def test_a_stay_cap_masks_the_stay_after_k_in_a_row_and_travels_on_the_card(tmp_path):
-    from flight.timing import REQUEST, STAY
+    from flight.timing import LEFT, REQUEST, STAY
     from policy.agent import act_max_stays
 
     obs = {"view": np.zeros((84, 84, 5), np.uint8), "position": np.array([0.1, 0.5], np.float32)}
@@ -238,6 +238,14 @@ def test_a_stay_cap_masks_the_stay_after_k_in_a_row_and_travels_on_the_card(tmp_
     assert run == [STAY, STAY, STAY, REQUEST, STAY, STAY, STAY, REQUEST]    # the count starts again after
     capped.reset()
     assert [capped(obs) for _ in range(4)] == run[:4]                       # and at a new episode
+    mover = AgentPolicy(_stay_loving(False), max_stays=2, break_with="move")
+    assert [mover(obs) for _ in range(6)] == [STAY, STAY, LEFT, STAY, STAY, LEFT]  # the best move, not the request
+    wild = AgentPolicy(_stay_loving(False), max_stays=1, break_with="move", epsilon=1.0, seed=4)
+    acts = [wild(obs) for _ in range(400)]
+    after_stay = {b for a, b in zip(acts, acts[1:]) if a == STAY}
+    assert after_stay == {LEFT, LEFT + 1, LEFT + 2, LEFT + 3} and REQUEST in acts   # exploring, still only moves
+    with pytest.raises(ValueError, match="break_with"):
+        AgentPolicy(_stay_loving(False), max_stays=2, break_with="request")
     path = save_agent(tmp_path / "agent.pt", _stay_loving(False))
     assert act_max_stays(path) == 0 and AgentPolicy.from_checkpoint(path).max_stays == 0
     card = path.with_suffix(".json")                 # save_agent writes no card: the export does
