@@ -87,13 +87,15 @@ def flyable_rows() -> tuple[str, ...]:
 
 def mission_identity(row, scene_seed: int, seconds: float, speed: float, click_s: float,
                      agent_sha256: str | None, world_version: str, trainee_sha256: str,
-                     agent_epsilon: float | None = None, agent_max_stays: int = 0) -> dict:
+                     agent_epsilon: float | None = None, agent_max_stays: int = 0,
+                     agent_stay_break: str = "any") -> dict:
     """Everything a flown mission depends on: a mission on disk with the same identity is not flown
     again. The daemon acts with the ε and the stay cap of the agent's card (``agent_epsilon``;
-    ``agent_max_stays``, named only when there is a cap, as in policy.evaluate.episode_identity)."""
+    ``agent_max_stays`` and ``agent_stay_break``, named only when there is a cap, as in
+    policy.evaluate.episode_identity)."""
     from policy.evaluate import max_stays_field, trainee_settings
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
-            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays),
+            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays, agent_stay_break),
             "platform": row.platform, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "speed": float(speed), "click_s": float(click_s), "end_on_win": False,
             "world_version": world_version, "trainee_sha256": trainee_sha256, "trainee": trainee_settings()}
@@ -192,7 +194,7 @@ def plan_missions(cfg: FlightCheckConfig, rows, seeds: tuple[int, ...], agents) 
         for seed in seeds:
             ident = mission_identity(row, seed, cfg.seconds, cfg.speed, cfg.click_s, agents.sha256.get(row.policy),
                                      agents.world_version, agents.trainee_sha256, agents.epsilon.get(row.policy),
-                                     agents.max_stays.get(row.policy, 0))
+                                     agents.max_stays.get(row.policy, 0), agents.stay_break.get(row.policy, "any"))
             saved = read_record(record_path(cfg.out, row.key, seed))
             if saved is not None and saved["config"] == ident and saved["status"] == "flown":
                 records[(row.key, seed)] = saved

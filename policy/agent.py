@@ -357,6 +357,20 @@ def act_max_stays(path: str | Path) -> int:
     return check_max_stays(read_card(path).get("act_max_stays", 0), f"{card_path(path)}: act_max_stays")
 
 
+def check_break_with(value, name: str = "break_with") -> str:
+    """``value`` as what a binding stay cap does (one of :data:`BREAKS`); anything else raises naming ``name``."""
+    if value not in BREAKS:
+        raise ValueError(f"{name} must be one of {', '.join(BREAKS)}, got {value!r}")
+    return value
+
+
+def act_stay_break(path: str | Path) -> str:
+    """What the agent in ``path`` does when its stay cap binds: its card's ``act_stay_break``
+    ("any", the best other action, when the card has none; "move", the best move). A bad value
+    raises naming the card."""
+    return check_break_with(read_card(path).get("act_stay_break", "any"), f"{card_path(path)}: act_stay_break")
+
+
 class AgentPolicy:
     """Greedy action from a network (:func:`build_net`), the LSTM state carried between calls; a
     w_n-conditioned network is run at ``w_n``. With ``epsilon`` > 0, ε-greedy: a uniform action
@@ -373,19 +387,18 @@ class AgentPolicy:
         if not 0.0 <= float(epsilon) <= 1.0:
             raise ValueError(f"AgentPolicy: epsilon must lie in [0, 1], got {epsilon}")
         self.max_stays = check_max_stays(max_stays, "AgentPolicy: max_stays")
-        if break_with not in BREAKS:
-            raise ValueError(f"AgentPolicy: break_with must be one of {BREAKS}, got {break_with!r}")
-        self.break_with = break_with
+        self.break_with = check_break_with(break_with, "AgentPolicy: break_with")
         self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
         self.reset()
 
     @staticmethod
     def from_checkpoint(path: str | Path, w_n: float | None = None, epsilon: float | None = None,
-                        seed: int = 0, max_stays: int | None = None, break_with: str = "any") -> "AgentPolicy":
+                        seed: int = 0, max_stays: int | None = None, break_with: str | None = None) -> "AgentPolicy":
         """The agent in ``path``; ``w_n`` None takes the card's (else 0) for a conditioned network,
         ``epsilon`` None the card's ``act_epsilon`` (:func:`act_epsilon`), ``max_stays`` None the
-        card's ``act_max_stays`` (:func:`act_max_stays`)."""
+        card's ``act_max_stays`` (:func:`act_max_stays`), ``break_with`` None the card's
+        ``act_stay_break`` (:func:`act_stay_break`)."""
         net, _ = load_agent(path)
         if w_n is None:
             w_n = float(read_card(path).get("w_n", 0.0) or 0.0)
@@ -393,6 +406,8 @@ class AgentPolicy:
             epsilon = act_epsilon(path)
         if max_stays is None:
             max_stays = act_max_stays(path)
+        if break_with is None:
+            break_with = act_stay_break(path)
         return AgentPolicy(net, w_n, epsilon, seed, max_stays, break_with)
 
     def reset(self) -> None:

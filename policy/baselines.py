@@ -155,14 +155,15 @@ BASELINES = ("random", "heuristic", "stepping", "priced", "oracle")
 
 def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None = None,
                 epsilon: float | None = None, env=None, agent_max_stays: int | None = None,
-                **heuristic):
+                agent_stay_break: str | None = None, **heuristic):
     """``random``, ``heuristic`` (with ``platform``'s settings, overridden by ``heuristic``),
     ``stepping`` (the same with :data:`STEPPING_ORBIT_STEPS`),
     ``priced`` (the heuristic priced at ``w_n``, :meth:`HeuristicConfig.priced`; None = 0), ``oracle`` (the privileged teacher, :mod:`policy.teacher`: sim only, it needs ``env``, the
     CuriosityEnv it will play), or the path of an agent checkpoint (:mod:`policy.agent`: LSTM
     state carried; a w_n-conditioned agent runs at ``w_n``, None = its card's; ε-greedy at
     ``epsilon``, None = its card's ``act_epsilon``; a stay cap of ``agent_max_stays``, None = its
-    card's ``act_max_stays``; the heuristic's own ``max_stays`` is one of ``heuristic``'s settings)."""
+    card's ``act_max_stays``, broken as ``agent_stay_break``, None = its card's ``act_stay_break``; the
+    heuristic's own ``max_stays`` is one of ``heuristic``'s settings)."""
     if spec == "random":
         return RandomPolicy(seed)
     if spec == "heuristic":
@@ -184,4 +185,4 @@ def make_policy(spec: str, seed: int = 0, platform: str = "A", w_n: float | None
     if not Path(spec).exists():
         raise ValueError(f"unknown policy {spec!r}: use 'random', 'heuristic', 'stepping', 'priced', 'oracle' or the path of an agent "
                          "checkpoint")
-    return AgentPolicy.from_checkpoint(spec, w_n, epsilon, max_stays=agent_max_stays)
+    return AgentPolicy.from_checkpoint(spec, w_n, epsilon, max_stays=agent_max_stays, break_with=agent_stay_break)

@@ -153,22 +153,26 @@ def check_agents(present: dict[str, Path]) -> list[str]:
 
 def episode_identity(row: Row, scene_seed: int, seconds: float, agent_sha256: str | None,
                      world_version: str, trainee_sha256: str, agent_epsilon: float | None = None,
-                     agent_max_stays: int = 0) -> dict:
+                     agent_max_stays: int = 0, agent_stay_break: str = "any") -> dict:
     """Everything an episode's trace depends on: an episode on disk with the same identity is not
     run again. An agent's stay cap (its card's ``act_max_stays``) is named only when it has one, so
     the episodes of an uncapped agent keep the identity they had before caps existed."""
     return {"row": row.key, "policy": row.agent_file or row.policy, "agent_sha256": agent_sha256,
-            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays),
+            "agent_epsilon": agent_epsilon, **max_stays_field(agent_max_stays, agent_stay_break),
             "platform": row.platform, "w_n": row.w_n, "scene_seed": int(scene_seed), "seconds": float(seconds),
             "policy_seed": int(scene_seed), "world_version": world_version, "trainee_sha256": trainee_sha256,
             "trainee": trainee_settings(),
             **({"teacher_sha256": teacher_sha256()} if row.policy == "oracle" else {})}
 
 
-def max_stays_field(agent_max_stays: int) -> dict:
-    """The identity's ``agent_max_stays``, present only for a capped agent (0: none), so that what
-    was run before caps existed keeps its identity (episodes here, missions in hil.flight_check)."""
-    return {"agent_max_stays": int(agent_max_stays)} if agent_max_stays else {}
+def max_stays_field(agent_max_stays: int, agent_stay_break: str = "any") -> dict:
+    """The identity's ``agent_max_stays``, present only for a capped agent (0: none), and its
+    ``agent_stay_break`` only when the cap breaks with a move (not the first cap's "any"), so that
+    what was run before either existed keeps its identity (episodes here, missions in hil.flight_check)."""
+    if not agent_max_stays:
+        return {}
+    return {"agent_max_stays": int(agent_max_stays), **({"agent_stay_break": agent_stay_break}
+                                                        if agent_stay_break != "any" else {})}
 
 
 def trainee_settings() -> dict:
@@ -206,15 +210,15 @@ def _policy(ident: dict, agent_path: str | None, agent_blob: bytes | None, env=N
         return make_policy(ident["policy"], seed=ident["policy_seed"], platform=ident["platform"], w_n=ident["w_n"],
                            env=env)
     epsilon = ident.get("agent_epsilon") or 0.0     # explicit: a Ray task carries the file, not its card
-    max_stays = ident.get("agent_max_stays", 0)
-    key = (ident["agent_sha256"], ident["w_n"], epsilon, max_stays)
+    max_stays, stay_break = ident.get("agent_max_stays", 0), ident.get("agent_stay_break", "any")
+    key = (ident["agent_sha256"], ident["w_n"], epsilon, max_stays, stay_break)
     if key not in _AGENTS:
         if agent_blob is not None:          # a Ray worker, perhaps on another machine: the file came with the task
             agent_path = os.path.join(tempfile.gettempdir(), f"curiosity-agent-{ident['agent_sha256']}.pt")
             if not os.path.exists(agent_path):
                 atomic_write(agent_path, agent_blob)
         _AGENTS[key] = make_policy(str(agent_path), platform=ident["platform"], w_n=ident["w_n"], epsilon=epsilon,
-                                   agent_max_stays=max_stays)
+                                   agent_max_stays=max_stays, agent_stay_break=stay_break)
     return _AGENTS[key]
 
 
@@ -318,6 +322,8 @@ class AgentSet:
     """sha256 of the trainee's base weights."""
     max_stays: dict[str, int] = field(default_factory=dict)
     """Key -> the agent's stay cap (its card's ``act_max_stays``, policy.agent.act_max_stays; 0: none)."""
+    stay_break: dict[str, str] = field(default_factory=dict)
+    """Key -> what its cap does when it binds (its card's ``act_stay_break``; "any" when absent)."""
 
 
 def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> AgentSet:
@@ -334,10 +340,11 @@ def load_agents(agents: Path, tool: str = "curiosity evaluate", rows=ROWS) -> Ag
     warnings = check_agents(present)
     for w in warnings:
         print(f"{tool}: warning: {w}", file=sys.stderr)
-    from policy.agent import act_epsilon, act_max_stays
+    from policy.agent import act_epsilon, act_max_stays, act_stay_break
     return AgentSet(present, missing, warnings, {key: _sha256(path) for key, path in present.items()},
                     {key: act_epsilon(path) for key, path in present.items()}, world_version(), _sha256(BASE_WEIGHTS),
-                    {key: act_max_stays(path) for key, path in present.items()})
+                    {key: act_max_stays(path) for key, path in present.items()},
+                    {key: act_stay_break(path) for key, path in present.items()})
 
 
 @dataclass
@@ -370,7 +377,7 @@ def run_env_episodes(out: Path, rows, seeds: tuple[int, ...], seconds: float, ag
         for seed in seeds:
             ident = episode_identity(row, seed, seconds, agents.sha256.get(row.policy), agents.world_version,
                                      agents.trainee_sha256, agents.epsilon.get(row.policy),
-                                     agents.max_stays.get(row.policy, 0))
+                                     agents.max_stays.get(row.policy, 0), agents.stay_break.get(row.policy, "any"))
             saved = read_episode(episode_path(out, row.key, seed))
             if saved is not None and saved["config"] == ident:
                 traces[row.key][seed] = Trace.from_json(saved["trace"])

@@ -10,7 +10,8 @@ With ``--move`` a binding cap takes the best of the four moves instead of the be
 
 Usage: MUJOCO_GL=egl .venv/bin/python scripts/validate_stay_cap.py [--move] AGENT.pt PLATFORM W_N FIRST LAST K1,K2 >> out/staycap.jsonl
 e.g.   scripts/validate_stay_cap.py policy/checkpoints/agent_A_wn0.3.pt A 0.3 34 84 3,10 >> out/staycap.jsonl
-       scripts/validate_stay_cap.py --summary out/staycap.jsonl      (the rule's figures, per agent and K)
+       scripts/validate_stay_cap.py --summary out/staycap.jsonl [84:134]   (the rule's figures, per agent and K,
+                                                             on VAL_SEEDS[84:134] only)
 """
 import json
 import os
@@ -27,11 +28,13 @@ from policy.reward import RewardConfig
 from policy.rollout import run_episode
 
 
-def summary(lines_path: str) -> None:
+def summary(lines_path: str, scenes: set | None = None) -> None:
     """Per agent and w_n: K = 0's means and loops (a run of 10 stays or more), and for each K > 0
     the mean paired gain in the rule's score (5·(P_final − P_0) − 0.5·w_n·clicks) over K = 0 with
     its 95 % bootstrap interval over scenes, and the ratios of the means."""
     rows = [json.loads(line) for line in open(lines_path)]
+    if scenes is not None:                           # one rule's scenes (seeds.VAL_SEEDS[FIRST:LAST])
+        rows = [r for r in rows if r["scene"] in scenes]
     score = lambda r: 5 * r["itb_t"] * 300 - 0.5 * r["w_n"] * r["clicks"]          # noqa: E731
     for r in rows:
         r.setdefault("break", "any")                 # lines written before --move existed
@@ -55,7 +58,8 @@ def summary(lines_path: str) -> None:
 
 
 if sys.argv[1] == "--summary":
-    summary(sys.argv[2])
+    span = [int(v) for v in sys.argv[3].split(":")] if len(sys.argv) > 3 else None
+    summary(sys.argv[2], None if span is None else {int(s) for s in seeds.VAL_SEEDS[span[0]:span[1]]})
     sys.exit(0)
 args = sys.argv[1:]
 how = "move" if args[:1] == ["--move"] else "any"

@@ -84,6 +84,9 @@ def add_parser(sub) -> None:
                    help="with ship or cap: after K stays in a row the agent does not stay for one step (its card's "
                    "act_max_stays, read wherever it runs; 0, the default with ship, is no cap). Choose it on "
                    "validation scenes (docs/AGENTS.md, 'A cap on stays in a row')")
+    p.add_argument("--break-with", choices=["any", "move"], default="any",
+                   help="with ship or cap: what the agent does when its stay cap binds: any (the best other "
+                   "action, the default) or move (the best of the four moves; its card's act_stay_break)")
     p.add_argument("--ship-dir", type=Path, default=None, help="with ship: where to write (default policy/checkpoints)")
     p.add_argument("--platform", choices=["A", "B"], default=None, help="platform profile to train for (required "
                    "for a new run): A 2.5 m/s, t_train 0.305 s; B 10 m/s, 2.5 s")
@@ -143,10 +146,11 @@ def run(args) -> int:
         if args.dir is None or args.max_stays is None:
             raise UsageError("train cap needs a shipped agent and the cap: curiosity train cap AGENT.pt --max-stays K")
         try:
-            card = set_max_stays(args.dir, args.max_stays)
+            card = set_max_stays(args.dir, args.max_stays, args.break_with)
         except (FileNotFoundError, ValueError) as exc:
             raise UsageError(str(exc)) from None
-        print(f"{card}: act_max_stays {args.max_stays}" + (" (no cap)" if args.max_stays == 0 else ""))
+        print(f"{card}: act_max_stays {args.max_stays}" + (" (no cap)" if args.max_stays == 0 else
+                                                          f", act_stay_break {args.break_with}"))
         return 0
     if args.what == "ship":
         import re
@@ -156,7 +160,7 @@ def run(args) -> int:
             raise UsageError("train ship needs the run directory and a name: curiosity train ship DIR --as A_wn0")
         try:
             dest = ship_agent(args.dir, (args.ship_dir or SHIP_DIR) / f"agent_{args.ship_as}.pt", args.which,
-                              args.epsilon, args.max_stays or 0)
+                              args.epsilon, args.max_stays or 0, args.break_with)
         except (FileNotFoundError, ValueError) as exc:
             raise UsageError(str(exc)) from None
         print(f"shipped {agent_file(args.dir, args.which)} as {dest} ({dest.stat().st_size / 2**20:.2f} MB, half "

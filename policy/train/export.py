@@ -18,7 +18,7 @@ import subprocess
 from pathlib import Path
 
 from logs.files import atomic_write
-from policy.agent import card_path, check_max_stays, load_agent, save_agent
+from policy.agent import card_path, check_break_with, check_max_stays, load_agent, save_agent
 from policy.qnet import RecurrentQNet
 
 SHIP_DIR = Path(__file__).resolve().parents[1] / "checkpoints"
@@ -106,30 +106,31 @@ def agent_file(run_dir: str | Path, which: str) -> Path:
     return src
 
 
-def set_max_stays(agent: str | Path, max_stays: int) -> Path:
-    """Set a shipped agent's stay cap (its card's ``act_max_stays``, read by
-    policy.agent.act_max_stays wherever the agent runs), the change noted on the card with the
-    commit it was made at; the agent's file is not touched. The card's path."""
-    max_stays = check_max_stays(max_stays)
+def set_max_stays(agent: str | Path, max_stays: int, break_with: str = "any") -> Path:
+    """Set a shipped agent's stay cap (its card's ``act_max_stays`` and ``act_stay_break``, read by
+    policy.agent.act_max_stays and act_stay_break wherever the agent runs), the change noted on the
+    card with the commit it was made at; the agent's file is not touched. The card's path."""
+    max_stays, break_with = check_max_stays(max_stays), check_break_with(break_with)
     agent = Path(agent)
     if not agent.is_file() or not card_path(agent).is_file():
         raise FileNotFoundError(f"{agent}: no agent file with its card (a shipped agent: policy/checkpoints/agent_NAME.pt)")
     card = json.loads(card_path(agent).read_text())
-    card["act_max_stays"] = max_stays
-    card.setdefault("act_changes", []).append({"act_max_stays": max_stays, "commit": commit()})
+    card["act_max_stays"], card["act_stay_break"] = max_stays, break_with
+    card.setdefault("act_changes", []).append({"act_max_stays": max_stays, "act_stay_break": break_with,
+                                               "commit": commit()})
     _write_card(agent, card)
     return card_path(agent)
 
 
 def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsilon: float = 0.0,
-               max_stays: int = 0) -> Path:
+               max_stays: int = 0, break_with: str = "any") -> Path:
     """Write run ``run_dir``'s ``which`` agent (:func:`agent_file`) to ``dest`` in half precision,
     its card beside it with where it came from, the ε it acts with (``act_epsilon``, read by
-    policy.agent.act_epsilon wherever the agent runs) and its stay cap (``act_max_stays``); the
-    path written."""
+    policy.agent.act_epsilon wherever the agent runs) and its stay cap (``act_max_stays``, broken as
+    ``act_stay_break``); the path written."""
     if not (isinstance(epsilon, (int, float)) and 0.0 <= epsilon <= 1.0):
         raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
-    max_stays = check_max_stays(max_stays)
+    max_stays, break_with = check_max_stays(max_stays), check_break_with(break_with)
     run_dir, dest = Path(run_dir), Path(dest)
     src = agent_file(run_dir, which)
     net, _ = load_agent(src)
@@ -139,7 +140,7 @@ def ship_agent(run_dir: str | Path, dest: str | Path, which: str = "best", epsil
         card.update(provenance(card.get("config", {})))
         card["shipped"]["provenance"] = "trainee and demonstrator not on the run's card: the defaults at shipping"
     card["act_epsilon"] = float(epsilon)
-    card["act_max_stays"] = max_stays
+    card["act_max_stays"], card["act_stay_break"] = max_stays, break_with
     dest.parent.mkdir(parents=True, exist_ok=True)
     export_agent(dest, net, card, half=True)
     size = dest.stat().st_size

@@ -253,6 +253,13 @@ def test_a_stay_cap_masks_the_stay_after_k_in_a_row_and_travels_on_the_card(tmp_
     from_card = AgentPolicy.from_checkpoint(path)
     assert [from_card(obs) for _ in range(3)] == [STAY, STAY, REQUEST]
     assert AgentPolicy.from_checkpoint(path, max_stays=0).max_stays == 0     # the caller's word wins
+    card.write_text(json.dumps({"act_max_stays": 2, "act_stay_break": "move"}))
+    from_card = AgentPolicy.from_checkpoint(path)
+    assert [from_card(obs) for _ in range(3)] == [STAY, STAY, LEFT]         # the card's break travels too
+    card.write_text(json.dumps({"act_max_stays": 2, "act_stay_break": "ask"}))
+    with pytest.raises(ValueError, match="act_stay_break must be one of any, move, got 'ask'"):
+        AgentPolicy.from_checkpoint(path)
+    card.write_text(json.dumps({"act_max_stays": 2}))
     for bad in (-1, 2.5, True, "3"):
         card.write_text(json.dumps({**json.loads(card.read_text()), "act_max_stays": bad}))
         with pytest.raises(ValueError, match="act_max_stays must be an integer"):

@@ -264,6 +264,14 @@ def test_an_agents_stay_cap_comes_from_its_card_and_is_part_of_each_episodes_ide
     policy = _policy(capped, str(agents.present["A"]), None)
     assert isinstance(policy, AgentPolicy) and policy.max_stays == 5
     assert _policy(episode_identity(*args), str(agents.present["A"]), None).max_stays == 0   # the identity's word
+    assert "agent_stay_break" not in capped and _policy(capped, str(agents.present["A"]), None).break_with == "any"
+    card.write_text(card.read_text().replace('"network"', '"act_stay_break": "move", "network"'))
+    agents = load_agents(folder)
+    assert agents.stay_break["A"] == "move" and agents.stay_break["B"] == "any"
+    mover = episode_identity(*args, agents.max_stays["A"], agents.stay_break["A"])
+    assert mover["agent_stay_break"] == "move" and mover != capped
+    assert "agent_stay_break" not in episode_identity(*args, 0, "move")   # no cap: nothing to break
+    assert _policy(mover, str(agents.present["A"]), None).break_with == "move"
 
 
 def test_an_agent_acts_with_its_cards_epsilon_and_the_epsilon_is_part_of_each_episodes_identity(tmp_path):

@@ -185,14 +185,19 @@ def test_cap_sets_a_shipped_agents_stay_cap_on_its_card_and_leaves_its_file(tmp_
     shipped = tmp_path / "ship" / "agent_A_wn0.3.pt"
     assert read_card(shipped)["act_max_stays"] == 4 and AgentPolicy.from_checkpoint(shipped).max_stays == 4
     before = hashlib.sha256(shipped.read_bytes()).hexdigest()
-    r = subprocess.run([exe, "train", "cap", str(shipped), "--max-stays", "10"], capture_output=True, text=True)
-    assert r.returncode == 0 and "act_max_stays 10" in r.stdout, r.stderr
+    assert AgentPolicy.from_checkpoint(shipped).break_with == "any"
+    r = subprocess.run([exe, "train", "cap", str(shipped), "--max-stays", "10", "--break-with", "move"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "act_max_stays 10, act_stay_break move" in r.stdout, r.stderr
     card = read_card(shipped)
     assert card["act_max_stays"] == 10 and card["act_changes"][-1]["act_max_stays"] == 10
-    assert AgentPolicy.from_checkpoint(shipped).max_stays == 10
+    assert card["act_stay_break"] == "move" and card["act_changes"][-1]["act_stay_break"] == "move"
+    policy = AgentPolicy.from_checkpoint(shipped)
+    assert (policy.max_stays, policy.break_with) == (10, "move")
     assert hashlib.sha256(shipped.read_bytes()).hexdigest() == before          # the weights are not touched
     for args, said in ((["cap", str(shipped), "--max-stays", "-1"], "integer ≥ 0"),
                        (["cap", str(shipped)], "--max-stays K"),
+                       (["cap", str(shipped), "--max-stays", "3", "--break-with", "ask"], "invalid choice"),
                        (["cap", str(tmp_path / "none.pt"), "--max-stays", "3"], "no agent file with its card")):
         r = subprocess.run([exe, "train", *args], capture_output=True, text=True)
         assert r.returncode == 2 and said in r.stderr, (args, r.stderr)
