@@ -15,7 +15,8 @@ naming the field at fault (NaN, infinity, a wrong shape or type, a value out of 
 | ``policy_step``        | /policy/step         | index, action, action_name, t_i_s, t_model_s,           |
 |                        |                      | t_elapsed_s, ap, p0, reward{r_l, r_behave, r_time, r_n, |
 |                        |                      | reward, win}, clicks, q_values (6 or null),             |
-|                        |                      | grid{orbit, angle}                                      |
+|                        |                      | grid{orbit, angle}, optionally t_parts_s{frame_wait,     |
+|                        |                      | decide, act} (vehicle s, adding up to t_i_s)            |
 | ``annotation_request`` | /annotation/request  | request_id, deadline_ns, frame_t_ns, operators          |
 | ``annotation_reply``   | /annotation/reply    | request_id, operator, status, reason, no_target,        |
 |                        |                      | box_px (4 or null), raw                                 |
@@ -201,16 +202,25 @@ def _reward(reward) -> dict:
     return out
 
 
+STEP_PARTS = ("frame_wait", "decide", "act")
+"""The parts of a step's t_i in ``/policy/step``'s optional ``t_parts_s``."""
+
+
 def policy_step(index, action, t_i_s, t_model_s, t_elapsed_s, ap, p0, reward: Mapping, clicks,
-                orbit, angle, q_values=None) -> dict:
+                orbit, angle, q_values=None, t_parts_s: Mapping | None = None) -> dict:
     action = check_count("action", action, hi=len(ACTION_NAMES) - 1)
+    parts = {}
+    if t_parts_s is not None:
+        if not isinstance(t_parts_s, Mapping) or set(t_parts_s) != set(STEP_PARTS):
+            raise ValueError(f"t_parts_s must map exactly {', '.join(STEP_PARTS)} to seconds, got {t_parts_s!r}")
+        parts = {"t_parts_s": {k: check_real(f"t_parts_s.{k}", t_parts_s[k], lo=0.0) for k in STEP_PARTS}}
     return {"index": check_count("index", index), "action": action, "action_name": ACTION_NAMES[action],
             "t_i_s": check_real("t_i_s", t_i_s, lo=0.0), "t_model_s": check_real("t_model_s", t_model_s, lo=0.0),
             "t_elapsed_s": check_real("t_elapsed_s", t_elapsed_s, lo=0.0),
             "ap": check_real("ap", ap, 0.0, 1.0), "p0": check_real("p0", p0, 0.0, 1.0),
             "reward": _reward(reward), "clicks": check_count("clicks", clicks),
             "q_values": None if q_values is None else check_array("q_values", q_values, (len(ACTION_NAMES),)).tolist(),
-            "grid": {"orbit": check_count("orbit", orbit), "angle": check_count("angle", angle)}}
+            "grid": {"orbit": check_count("orbit", orbit), "angle": check_count("angle", angle)}, **parts}
 
 
 def annotation_request(t_ns: int, request_id: str, deadline_ns: int, frame_t_ns=None,

@@ -166,7 +166,14 @@ POLICY_STEP = _obj("curiosity.PolicyStep", "One action-step of the mission loop"
         "orbit": _int("Orbit index k (0 innermost)", minimum=0),
         "angle": _int("Angle index j (alpha = j * 12 deg)", minimum=0),
     }, closed=True),
-}, closed=True)
+    "t_parts_s": _obj("curiosity.StepTimeParts", "Where t_i went, vehicle seconds (the daemon's steps; "
+                      "they add up to t_i)", {
+        "frame_wait": _num("From the daemon free for the step to a frame to decide on (after a move: "
+                           "one taken at the new grid point)", minimum=0),
+        "decide": _num("The frame's view, the detections and the policy's decision", minimum=0),
+        "act": _num("The command carried out: the flight, the round padded to t_train, the request", minimum=0),
+    }, closed=True),
+}, closed=True, optional=("t_parts_s",))
 
 _BOX_OR_NULL = {"type": ["array", "null"], "items": _num(), "minItems": 4, "maxItems": 4,
                 "description": "Box in the frame's pixels, x1,y1,x2,y2, or null"}

@@ -211,12 +211,13 @@ class MissionLog:
 
     def policy_step(self, t_ns: int, *, index: int, action: int, t_i_s: float, t_model_s: float,
                     t_elapsed_s: float, ap: float, p0: float, reward: Mapping, clicks: int,
-                    orbit: int, angle: int, q_values=None) -> None:
+                    orbit: int, angle: int, q_values=None, t_parts_s=None) -> None:
         """``/policy/step``: one action-step; ``reward`` holds r_l, r_behave, r_time, r_n, reward
-        and optionally win (``policy.reward.RewardTerms.as_dict()``)."""
+        and optionally win (``policy.reward.RewardTerms.as_dict()``); ``t_parts_s`` optionally
+        where t_i went (``records.STEP_PARTS``: frame_wait, decide, act, vehicle seconds)."""
         records.check_t_ns("t_ns", t_ns)
         self._write("/policy/step", t_ns, records.policy_step(
-            index, action, t_i_s, t_model_s, t_elapsed_s, ap, p0, reward, clicks, orbit, angle, q_values))
+            index, action, t_i_s, t_model_s, t_elapsed_s, ap, p0, reward, clicks, orbit, angle, q_values, t_parts_s))
 
     def annotation_request(self, t_ns: int, *, request_id: str, deadline_ns: int,
                            frame_t_ns: int | None = None, operators=()) -> None:

@@ -64,7 +64,7 @@ from hil.mission.feeds import ClockRate, FrameFeed, TruthFeed
 from hil.mission.journal import Journal
 from hil.mission.report import detections_px, link_lost, mission_status
 from hil.mission.result import BackgroundLog, MissionResult
-from hil.mission.step import MissionStepper, StepRecord
+from hil.mission.step import MissionStepper, StepRecord, step_parts
 from perception.frames import FrameGeometry
 
 log = logging.getLogger("hil.mission")
@@ -376,6 +376,7 @@ class Daemon:
         """One action-step on ``frame``; ``t0`` is the vehicle time the daemon became free for it
         (so t_i holds any wait for a fresh frame after a move)."""
         v, st = self.vehicle, self.stepper
+        t_frame = v.vehicle_time_s
         arrived_wall = self.frames.taken_arrival_wall_s
         self.result.frame_age_ms.append(max(0.0, ready_wall - arrived_wall) * 1e3)
         arrived_wall = max(arrived_wall, ready_wall)
@@ -384,7 +385,7 @@ class Daemon:
         k, j = v.grid_position()
         t_decide = self.loop.time()
         cmd = await self._trainee(self._timed_decide, view, k, j, bool(self.link.operators_online()))
-        done = self.loop.time()
+        done, t_decided = self.loop.time(), v.vehicle_time_s
         self.result.decision_ms.append((done - arrived_wall) * 1e3)
         self.result.decision_parts_ms.append(((t_view - arrived_wall) * 1e3, (t_decide - t_view) * 1e3,
                                               self._decide_compute_s * 1e3, (done - t_decide) * 1e3))
@@ -422,9 +423,11 @@ class Daemon:
                 await rnd
                 trained = True
             seq = await self._follow(seq)
-        t_i = max(0.0, v.vehicle_time_s - t0)
+        t_end = v.vehicle_time_s
+        t_i = max(0.0, t_end - t0)
+        parts = step_parts(t0, t_frame, t_decided, t_end)
         ap = await self._trainee(self._score) if trained else st.ap    # the weights changed only if a round ran
-        rec = st.finish(cmd, t_i_s=t_i, ap=ap, trained=trained, annotated=annotated, asked=asked)
+        rec = st.finish(cmd, t_i_s=t_i, ap=ap, trained=trained, annotated=annotated, asked=asked, t_parts_s=parts)
         self.journal.step(rec)
         return rec
 

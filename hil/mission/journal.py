@@ -75,7 +75,7 @@ class Journal:
         self.mlog.policy_step(self.now_ns(), index=rec.index, action=rec.action, t_i_s=rec.t_i_s,
                               t_model_s=rec.t_model_s, t_elapsed_s=rec.t_elapsed_s, ap=rec.ap, p0=rec.p0,
                               reward=rec.reward, clicks=rec.clicks, orbit=rec.orbit, angle=rec.angle,
-                              q_values=rec.q_values)
+                              q_values=rec.q_values, t_parts_s=rec.t_parts_s)
 
     def request(self, sent_ns: int, request_id: str, deadline_s: float, frame: CameraFrame, operators) -> None:
         self.mlog.annotation_request(sent_ns, request_id=request_id, deadline_ns=sent_ns + ns(deadline_s),

@@ -108,6 +108,19 @@ class StepRecord:
     reward: dict
     note: str = ""
     q_values: tuple[float, ...] | None = None
+    t_parts_s: dict | None = None
+    """Where ``t_i_s`` went (frame_wait, decide, act; vehicle seconds), when the daemon measured it."""
+
+
+def step_parts(t0: float, t_frame: float, t_decided: float, t_end: float) -> dict:
+    """Where a step's t_i (``t_end − t0``, vehicle seconds) went: ``frame_wait`` (the daemon free
+    at ``t0`` to the frame it decides on at ``t_frame``), ``decide`` (to ``t_decided``) and ``act``
+    (the command, to ``t_end``). Each part is ≥ 0 and they add up to ``max(0, t_end − t0)``: a
+    clock read that runs backwards (it should not) counts as no time."""
+    marks = [t0]
+    for t in (t_frame, t_decided, t_end):
+        marks.append(max(marks[-1], t))
+    return {name: marks[i + 1] - marks[i] for i, name in enumerate(("frame_wait", "decide", "act"))}
 
 
 @dataclass
@@ -202,7 +215,7 @@ class MissionStepper:
                            trained=trained, annotated=annotated)
 
     def finish(self, cmd: Command, *, t_i_s: float, ap: float, trained: bool, annotated: bool = False,
-               asked: bool = False) -> StepRecord:
+               asked: bool = False, t_parts_s: dict | None = None) -> StepRecord:
         """Account one carried-out command: time, clicks, AP and the reward terms."""
         if not (math.isfinite(t_i_s) and t_i_s >= 0):
             raise ValueError(f"t_i_s must be a finite time >= 0, got {t_i_s!r}")
@@ -216,4 +229,4 @@ class MissionStepper:
                             t_i_s=t_i_s).as_dict()
         return StepRecord(self.steps - 1, cmd.action, cmd.kind, cmd.orbit, cmd.angle, float(t_i_s), t_model,
                           self.t_elapsed_s, trained, annotated, self.ap, self.p0, self.clicks, terms, cmd.note,
-                          cmd.q_values)
+                          cmd.q_values, t_parts_s)

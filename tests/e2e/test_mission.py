@@ -143,6 +143,11 @@ def test_a_whole_mission(tmp_path):
     assert summary.complete and summary.steps == stats["steps"] == len(steps)
     assert summary.clicks == stats["clicks"] and summary.ap_end == pytest.approx(stats["ap"])
     assert summary.duration_s >= SECONDS or stats["won"]
+    # every step says where its t_i went (vehicle seconds), and the parts add up to it
+    for s in steps:
+        assert sum(s["t_parts_s"].values()) == pytest.approx(s["t_i_s"], abs=1e-6), s
+    flown = [s for s in steps if s["action_name"] in ("left", "right", "forward", "backward") and s["t_model_s"] > 0.6]
+    assert flown and all(s["t_parts_s"]["act"] > 0.5 for s in flown)    # a move's time is its flight (a blocked one: a stay)
     # it flew over the disk and learnt
     assert len({(s["grid"]["orbit"], s["grid"]["angle"]) for s in steps}) >= 4
     assert summary.ap_end > summary.ap_start, (summary.ap_start, summary.ap_end)

@@ -39,7 +39,8 @@ def _write(tmp_path, clock):
                    (np.array([[10, 10, 20, 30], [0, 0, 5, 5]], np.float32), np.array([0.9, 0.1], np.float32)), 0.5)
         j.step(StepRecord(index=0, action=2, kind="move", orbit=9, angle=0, t_i_s=3.0, t_model_s=0.5,
                           t_elapsed_s=3.0, trained=True, annotated=False, ap=0.4, p0=0.3, clicks=0,
-                          reward={"r_l": 0.1, "r_behave": 0.0, "r_time": -0.1, "r_n": 0.0, "reward": 0.0}))
+                          reward={"r_l": 0.1, "r_behave": 0.0, "r_time": -0.1, "r_n": 0.0, "reward": 0.0},
+                          t_parts_s={"frame_wait": 0.25, "decide": 0.05, "act": 2.7}))
         sent = j.now_ns()
         j.request(sent, "r2", 5.0, frame, frozenset({"bob", "alice"}))
         j.reply("r2", None, box_px=[1.0, 2.0, 30.0, 40.0])
@@ -75,3 +76,4 @@ def test_each_record_lands_on_its_channel_on_the_vehicle_clock(tmp_path):
     assert len(ann["points"]) == 2
     assert [t for t, _ in got.messages["/policy/step"]] == [ns(40.0)]
     assert m["/policy/step"][0]["action"] == 2
+    assert m["/policy/step"][0]["t_parts_s"] == {"frame_wait": 0.25, "decide": 0.05, "act": 2.7}

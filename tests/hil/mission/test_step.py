@@ -159,3 +159,12 @@ def test_the_tracker_follows_the_next_view_or_gives_up(views, trainee):
         st.track(blank)
     assert st.track_box is None
     assert st.track(view) is None        # once lost it stays lost until a new box
+
+
+def test_step_parts_split_t_i_and_add_up_to_it():
+    from hil.mission.step import step_parts
+    assert step_parts(10.0, 10.25, 10.3, 13.0) == pytest.approx({"frame_wait": 0.25, "decide": 0.05, "act": 2.7})
+    assert step_parts(10.0, 10.0, 10.0, 10.0) == {"frame_wait": 0.0, "decide": 0.0, "act": 0.0}
+    back = step_parts(10.0, 10.5, 10.4, 11.0)          # a clock read that ran back: no time, nothing lost
+    assert min(back.values()) >= 0 and sum(back.values()) == pytest.approx(1.0) and back["decide"] == 0.0
+
