@@ -11,6 +11,8 @@
 | itb_t         | (ap_end − ap_start) / duration_s (paper eq. 3); null if duration is 0  |
 | itb_u         | (ap_end − ap_start) / clicks (paper eq. 2); null with no click         |
 | time_ratio    | per action name, median of t_i_s / t_model_s (null if none was taken)  |
+| t_parts       | per action name, the medians of ``t_parts_s``' frame_wait, decide, act  |
+|               | (null where no step of that name has them: a log from before them)      |
 | channels      | messages per topic, every channel of the file                          |
 
 ``summarize_steps`` is pure; ``summarize_file`` reads a log (``logs.reader``) first, and says
@@ -25,10 +27,11 @@ from pathlib import Path
 
 from logs.files import atomic_write
 from logs.reader import LogError, read_log
+from logs.records import STEP_PARTS
 from logs.schemas import ACTION_NAMES
 
 JSON_KEYS = ("duration_s", "steps", "actions", "clicks", "ap_start", "ap_end", "itb_t", "itb_u",
-             "time_ratio", "channels")
+             "time_ratio", "t_parts", "channels")
 _STEP_FIELDS = ("index", "action_name", "t_i_s", "t_model_s", "t_elapsed_s", "ap", "p0", "clicks")
 
 
@@ -46,6 +49,8 @@ class MissionSummary:
     channels: dict[str, int]
     t_measured_median_s: dict[str, float | None] = field(default_factory=dict)
     t_model_median_s: dict[str, float | None] = field(default_factory=dict)
+    t_parts: dict[str, dict[str, float] | None] = field(default_factory=dict)
+    """Action name -> the medians of its steps' ``t_parts_s`` (frame_wait, decide, act), or None."""
     ap_trace: list[tuple[float, float]] = field(default_factory=list)
     """(t_elapsed_s, ap), starting with (0, ap_start)."""
     complete: bool = True
@@ -80,6 +85,7 @@ def summarize_steps(steps: list[dict], channels: dict[str, int]) -> MissionSumma
     measured = {name: [] for name in ACTION_NAMES}
     model = {name: [] for name in ACTION_NAMES}
     ratio = {name: [] for name in ACTION_NAMES}
+    parts = {name: [] for name in ACTION_NAMES}
     for s in steps:
         name = s["action_name"]
         actions[name] += 1
@@ -87,6 +93,8 @@ def summarize_steps(steps: list[dict], channels: dict[str, int]) -> MissionSumma
         model[name].append(s["t_model_s"])
         if s["t_model_s"] > 0:
             ratio[name].append(s["t_i_s"] / s["t_model_s"])
+        if isinstance(s.get("t_parts_s"), dict):
+            parts[name].append(s["t_parts_s"])
     if steps:
         duration_s, clicks = float(steps[-1]["t_elapsed_s"]), int(steps[-1]["clicks"])
         ap_start, ap_end = float(steps[0]["p0"]), float(steps[-1]["ap"])
@@ -100,6 +108,8 @@ def summarize_steps(steps: list[dict], channels: dict[str, int]) -> MissionSumma
         duration_s=duration_s, steps=len(steps), actions=actions, clicks=clicks,
         ap_start=ap_start, ap_end=ap_end, itb_t=itb_t, itb_u=itb_u,
         time_ratio={n: _median(r) for n, r in ratio.items()}, channels=dict(channels),
+        t_parts={n: {k: statistics.median(float(p[k]) for p in ps) for k in STEP_PARTS} if ps else None
+                 for n, ps in parts.items()},
         t_measured_median_s={n: _median(v) for n, v in measured.items()},
         t_model_median_s={n: _median(v) for n, v in model.items()}, ap_trace=trace)
 
@@ -128,10 +138,13 @@ def format_text(summary: MissionSummary, path: str | Path) -> str:
              f"ITB_u         {_fmt(s.itb_u, '.3e')} AP per click",
              "actions       " + "  ".join(f"{n} {c}" for n, c in s.actions.items()),
              "",
-             f"{'action':<10}{'steps':>6}{'measured s':>12}{'model s':>10}{'measured/model':>16}  (medians)"]
+             f"{'action':<10}{'steps':>6}{'measured s':>12}{'model s':>10}{'measured/model':>16}"
+             f"{'frame wait':>12}{'decide':>8}{'act':>8}  (medians; the last three: where t_i went)"]
     for name in ACTION_NAMES:
+        p = s.t_parts.get(name) or {}
         lines.append(f"{name:<10}{s.actions[name]:>6}{_fmt(s.t_measured_median_s.get(name)):>12}"
-                     f"{_fmt(s.t_model_median_s.get(name)):>10}{_fmt(s.time_ratio.get(name), '.2f'):>16}")
+                     f"{_fmt(s.t_model_median_s.get(name)):>10}{_fmt(s.time_ratio.get(name), '.2f'):>16}"
+                     f"{_fmt(p.get('frame_wait')):>12}{_fmt(p.get('decide')):>8}{_fmt(p.get('act')):>8}")
     lines += ["", "channels      " + "  ".join(f"{t} {c}" for t, c in sorted(s.channels.items()))]
     return "\n".join(lines)
 

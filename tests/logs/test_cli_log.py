@@ -29,8 +29,8 @@ def test_text_summary(log_path, capsys):
     assert "[complete]" in out and "duration      11.6 s    steps 5    clicks 2" in out
     assert "0.100 at start -> 0.500 at end" in out
     assert f"{0.4 / 11.6:.3e}" in out and f"{0.2:.3e}" in out
-    assert any(line.split()[:2] == ["left", "2"] and line.split()[-1] == f"{(4.0 + 4.4) / 2 / 3.6:.2f}"
-               for line in out.splitlines())
+    assert any(line.split()[:2] == ["left", "2"] and line.split()[4:] == [f"{(4.0 + 4.4) / 2 / 3.6:.2f}", "-", "-", "-"]
+               for line in out.splitlines())                  # no parts in these steps: said as "-"
 
 
 def test_json_summary_and_plot(log_path, tmp_path, capsys):

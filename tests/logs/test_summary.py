@@ -38,6 +38,7 @@ def test_figures_by_hand(log_path):
     assert set(got["channels"]) == set(CHANNELS)
     assert s.t_measured_median_s["left"] == pytest.approx(4.2) and s.t_model_median_s["request"] == 1.205
     assert s.ap_trace[0] == (0.0, 0.1) and s.ap_trace[-1] == (11.6, 0.5)
+    assert set(got["t_parts"].values()) == {None}          # the synthetic mission's steps carry no parts
     json.dumps(got, allow_nan=False)
 
 
@@ -47,6 +48,11 @@ def test_steps_in_any_order_and_no_steps():
     b = {**a, "index": 1, "action_name": "request", "t_elapsed_s": 3.0, "ap": 0.5, "clicks": 1}
     s = summarize_steps([b, a], {})
     assert (s.ap_start, s.ap_end, s.duration_s, s.itb_u) == (0.2, 0.5, 3.0, pytest.approx(0.3))
+    parted = [{**a, "t_parts_s": {"frame_wait": 0.2, "decide": 0.1, "act": 1.7}},
+              {**a, "index": 1, "t_parts_s": {"frame_wait": 0.4, "decide": 0.1, "act": 1.5}}, b]
+    s = summarize_steps(parted, {})
+    assert s.t_parts["left"] == pytest.approx({"frame_wait": 0.3, "decide": 0.1, "act": 1.6})
+    assert s.t_parts["request"] is None                       # b has none
     empty = summarize_steps([], {"/policy/step": 0})
     assert (empty.steps, empty.itb_t, empty.itb_u, empty.ap_start) == (0, None, None, None)
     with pytest.raises(LogError, match="lacks"):
