@@ -19,7 +19,9 @@ scene out of both sides):
 * step times per action kind (Motion = left/right/forward/backward, Don't Move = stay, Request,
   by the policy's choice, as the environment's action shares count them): the mean over every step
   of that kind, flight against environment, and flight against the time model on the flight's own
-  steps (the same steps, so only the timing differs);
+  steps (the same steps, so only the timing differs); and, where the log says where each step's
+  time went (``t_parts_s``, logs since 2026-12-25), the means of its parts per kind: the wait for a
+  frame, the decision, and the command less the time model;
 * the action shares and steps per mission of each side.
 """
 from __future__ import annotations
@@ -32,6 +34,9 @@ import numpy as np
 from flight.timing import REQUEST, STAY
 from policy.evaluate_report import action_shares
 from policy.metrics import Trace, p_telapsed
+
+PARTS = ("frame_wait", "decide", "act")
+"""A step's time parts in its log (``logs.records.STEP_PARTS``)."""
 
 KINDS = ("Motion", "Don't Move", "Request")
 """Action kinds, as the paper's action distributions (and :func:`action_shares`) group them."""
@@ -51,13 +56,17 @@ class FlightTrace:
     """Measured step time on the vehicle clock, s (the log's ``t_i_s``)."""
     t_model_s: list[float] = field(default_factory=list)
     """The time model's t_i for what the step did, s (the log's ``t_model_s``)."""
+    t_parts_s: list[dict] | None = None
+    """Each step's ``t_parts_s`` (frame_wait, decide, act), or None for a log without them."""
 
     def to_json(self) -> dict:
-        return {**self.trace.to_json(), "t_i_s": self.t_i_s, "t_model_s": self.t_model_s}
+        return {**self.trace.to_json(), "t_i_s": self.t_i_s, "t_model_s": self.t_model_s,
+                **({"t_parts_s": self.t_parts_s} if self.t_parts_s is not None else {})}
 
     @staticmethod
     def from_json(d: dict) -> "FlightTrace":
-        return FlightTrace(Trace.from_json(d), [float(v) for v in d["t_i_s"]], [float(v) for v in d["t_model_s"]])
+        return FlightTrace(Trace.from_json(d), [float(v) for v in d["t_i_s"]], [float(v) for v in d["t_model_s"]],
+                           d.get("t_parts_s"))
 
 
 def flight_trace(steps: list[dict], scene_seed: int) -> FlightTrace:
@@ -70,6 +79,8 @@ def flight_trace(steps: list[dict], scene_seed: int) -> FlightTrace:
         out.trace.add(s["t_elapsed_s"], s["ap"], s["action"], s["action"] == REQUEST)
         out.t_i_s.append(float(s["t_i_s"]))
         out.t_model_s.append(float(s["t_model_s"]))
+    if all(isinstance(s.get("t_parts_s"), dict) for s in steps):
+        out.t_parts_s = [{k: float(s["t_parts_s"][k]) for k in PARTS} for s in steps]
     return out
 
 
@@ -123,12 +134,17 @@ def compare_row(flights: list[FlightTrace], env: dict[int, Trace], seconds: floa
     model_f = mean_by_kind([a for t in fl for a in t.action], [x for f in flights for x in f.t_model_s])
     times_e = mean_by_kind([a for t in ev for a in t.action], np.concatenate([env_step_times_s(t) for t in ev])
                            if ev else [])
+    parted = all(f.t_parts_s is not None for f in flights)
+    actions_f = [a for t in fl for a in t.action]
+    parts_f = {p: mean_by_kind(actions_f, [x[p] for f in flights for x in f.t_parts_s]) if parted else None
+               for p in PARTS}
     steps = {}
     for kind in KINDS:
         f, e, m = times_f[kind]["mean_s"], times_e[kind]["mean_s"], model_f[kind]["mean_s"]
         steps[kind] = {"flight_steps": times_f[kind]["steps"], "flight_mean_s": f, "env_steps": times_e[kind]["steps"],
                        "env_mean_s": e, "ratio": ratio(f, e), "flight_model_mean_s": m,
-                       "flight_over_model": ratio(f, m)}
+                       "flight_over_model": ratio(f, m),
+                       "parts_mean_s": {p: parts_f[p][kind]["mean_s"] for p in PARTS} if parted else None}
     return {
         "missions": len(flights), "scenes": [t.scene_seed for t in fl],
         "itb_t_all": _side_by_side(_mean([t.itb_t(seconds) for t in fl]), _mean([t.itb_t(seconds) for t in ev])),

@@ -24,6 +24,11 @@ def _num(v: float | None, spec: str) -> str:
     return "n/a" if v is None or not math.isfinite(v) else format(v, spec)
 
 
+def _minus(a: float | None, b: float | None) -> float | None:
+    """``a − b``; None where either is missing (a kind with no step: null in flight.json)."""
+    return None if a is None or b is None else a - b
+
+
 def _triple(d: dict, spec: str | None = None) -> list[str]:
     show = fmt if spec is None else (lambda v: _num(v, spec))
     return [show(d["flight"]), show(d["env"]), _num(d["ratio"], ".2f")]
@@ -75,6 +80,22 @@ def flight_markdown(summary: dict) -> str:
                          f"{_num(t['flight_mean_s'], '.3f')} | {t['env_steps']} | {_num(t['env_mean_s'], '.3f')} | "
                          f"{_num(t['ratio'], '.2f')} | {_num(t['flight_model_mean_s'], '.3f')} | "
                          f"{_num(t['flight_over_model'], '.2f')} |")
+    parted = [(row, row["comparison"]) for row in s["rows"].values()
+              if row["status"] == "ran" and row.get("comparison") is not None
+              and all(c.get("parts_mean_s") for c in row["comparison"]["step_time_s"].values())]
+    if parted:
+        lines += ["", "### Where the flight's step time went (vehicle seconds per action-step)", "",
+                  "Means over the flight's steps of each kind, from each step's `t_parts_s`: the wait for a frame "
+                  "to decide on (after a move: one taken at the new grid point), the decision, and the command "
+                  "less the time model's t_i for it; the three add up to flight s − model s above.", "",
+                  "| platform | strategy | kind | frame wait s | decision s | command − model s |",
+                  "|---|---|---|---|---|---|"]
+        for row, c in parted:
+            for kind in KINDS:
+                t = c["step_time_s"][kind]
+                p = t["parts_mean_s"]
+                lines.append(f"| {row['platform']} | {row['label']} | {kind} | {_num(p['frame_wait'], '.3f')} | "
+                             f"{_num(p['decide'], '.3f')} | {_num(_minus(p['act'], t['flight_model_mean_s']), '+.3f')} |")
     failed = [m for m in s["missions"] if m["status"] != "flown"]
     if failed:
         lines += ["", "Failed missions:", ""]

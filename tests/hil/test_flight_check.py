@@ -60,6 +60,23 @@ def test_the_comparison_matches_a_hand_computed_case():
         compare_row(flights, {7: env[7]}, seconds=6.0)
 
 
+def test_the_parts_of_the_flights_step_times_are_averaged_per_kind_where_the_logs_have_them():
+    from hil.flight_compare import FlightTrace
+    rows = [(2, 4.0, 3.6, 4.0, 0.2), (3, 3.0, 2.6, 7.0, 0.3), (1, 1.5, 1.205, 8.5, 0.4)]
+    parts = [(0.0, 0.1, 3.9), (0.2, 0.1, 2.7), (0.3, 0.0, 1.2)]
+    steps = [{**s, "t_parts_s": dict(zip(("frame_wait", "decide", "act"), p))} for s, p in zip(_steps(0.1, rows), parts)]
+    env = {7: _env(7, 0.1, [(3.6, 0.25, 2), (6.2, 0.35, 3), (7.4, 0.45, 1)])}
+    flown = flight_trace(steps, 7)
+    assert FlightTrace.from_json(json.loads(json.dumps(flown.to_json()))).t_parts_s == flown.t_parts_s
+    st = compare_row([flown], env, seconds=8.0)["step_time_s"]
+    assert st["Motion"]["parts_mean_s"] == pytest.approx({"frame_wait": 0.1, "decide": 0.1, "act": 3.3})
+    assert st["Request"]["parts_mean_s"] == pytest.approx({"frame_wait": 0.3, "decide": 0.0, "act": 1.2})
+    assert all(math.isnan(v) for v in st["Don't Move"]["parts_mean_s"].values())     # no stay flown
+    old = flight_trace(_steps(0.1, rows), 7)                        # a log from before the parts
+    assert old.t_parts_s is None and "t_parts_s" not in old.to_json()
+    assert compare_row([flown, old], env | {7: env[7]}, seconds=8.0)["step_time_s"]["Motion"]["parts_mean_s"] is None
+
+
 def test_a_mission_counts_only_when_flown_to_its_end():
     assert judge_mission(0, [], True, 12, 300.4, 300.0) is None
     assert "exited 1" in judge_mission(1, [], True, 12, 300.4, 300.0)
@@ -158,6 +175,11 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
         if t:
             assert c["step_time_s"][kind]["flight_mean_s"] == pytest.approx(sum(t) / len(t), rel=1e-12)
     assert sum(c["step_time_s"][k]["flight_steps"] for k in kinds) == len(steps)
+    for kind in kinds:                       # the parts of a kind's mean add up to it (the daemon logs them)
+        t = c["step_time_s"][kind]
+        if t["flight_steps"]:
+            assert sum(t["parts_mean_s"].values()) == pytest.approx(t["flight_mean_s"], abs=1e-9)
+    assert "### Where the flight's step time went" in md
     ap_end = [s["ap"] for s in steps if s["t_elapsed_s"] <= 20.0][-1]
     assert c["itb_t_all"]["flight"] == pytest.approx((ap_end - steps[0]["p0"]) / 20.0, rel=1e-12)
     env = json.loads((out / "env/episodes/heuristic_A/scene_0.json").read_text())["trace"]
