@@ -59,6 +59,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from flight.timing import REQUEST, STAY
+from perception.threads import ThreadLimits
 from logs.files import atomic_write
 from perception.weights import check_state, read_checked
 from policy.cached import POOLS, CachedNet, feature_dim
@@ -390,6 +391,10 @@ class AgentPolicy:
         self.break_with = check_break_with(break_with, "AgentPolicy: break_with")
         self.w_n, self.epsilon, self.seed = float(w_n), float(epsilon), int(seed)
         self._wn = torch.full((1, 1), self.w_n) if net.cfg.wn_input else None
+        # one torch thread while acting: a step is one small forward, and torch's default of a
+        # thread per core waits for a busy core (flown beside the SITL: 14 ms median, 90 ms p90 a
+        # decision on two loaded cores, against 1.9 / 2.4 ms on one thread; docs/RESULTS.md)
+        self._threads = ThreadLimits(1, None)
         self.reset()
 
     @staticmethod
@@ -420,7 +425,7 @@ class AgentPolicy:
         self.rng = np.random.default_rng(self.seed)
 
     def __call__(self, obs: dict) -> int:
-        with torch.inference_mode():
+        with torch.inference_mode(), self._threads:
             view = torch.from_numpy(np.ascontiguousarray(obs["view"]))[None, None]
             position = torch.from_numpy(np.asarray(obs["position"], np.float32))[None, None]
             prev = torch.full((1, 1), self.prev_action, dtype=torch.int64) if self.net.cfg.prev_action_input else None

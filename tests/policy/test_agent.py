@@ -266,3 +266,21 @@ def test_a_stay_cap_masks_the_stay_after_k_in_a_row_and_travels_on_the_card(tmp_
             AgentPolicy.from_checkpoint(path)
         with pytest.raises(ValueError, match="max_stays must be an integer"):
             AgentPolicy(_stay_loving(False), max_stays=bad)
+
+
+def test_an_agent_acts_on_one_torch_thread_and_gives_the_count_back():
+    """Torch's default (a thread per core) made a flown decision wait for a loaded core; the
+    forward runs on one thread, and the caller's count is restored after it."""
+    net = _stay_loving(False)
+    seen = []
+    forward = net.forward
+    net.forward = lambda *a, **k: (seen.append(torch.get_num_threads()), forward(*a, **k))[1]
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        obs = {"view": np.zeros((84, 84, 5), np.uint8), "position": np.array([0.1, 0.5], np.float32)}
+        AgentPolicy(net)(obs)
+        assert seen == [1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+
