@@ -32,11 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flight.timing import REQUEST, STAY
+from logs.records import STEP_PARTS
 from policy.evaluate_report import action_shares
 from policy.metrics import Trace, p_telapsed
-
-PARTS = ("frame_wait", "decide", "act")
-"""A step's time parts in its log (``logs.records.STEP_PARTS``)."""
 
 KINDS = ("Motion", "Don't Move", "Request")
 """Action kinds, as the paper's action distributions (and :func:`action_shares`) group them."""
@@ -80,7 +78,7 @@ def flight_trace(steps: list[dict], scene_seed: int) -> FlightTrace:
         out.t_i_s.append(float(s["t_i_s"]))
         out.t_model_s.append(float(s["t_model_s"]))
     if all(isinstance(s.get("t_parts_s"), dict) for s in steps):
-        out.t_parts_s = [{k: float(s["t_parts_s"][k]) for k in PARTS} for s in steps]
+        out.t_parts_s = [{k: float(s["t_parts_s"][k]) for k in STEP_PARTS} for s in steps]
     return out
 
 
@@ -130,21 +128,21 @@ def compare_row(flights: list[FlightTrace], env: dict[int, Trace], seconds: floa
     ev = [env[t.scene_seed] for t in fl]
     minute = min(60.0, seconds)
     bins_f, bins_e = p_telapsed(fl, seconds), p_telapsed(ev, seconds)
-    times_f = mean_by_kind([a for t in fl for a in t.action], [x for f in flights for x in f.t_i_s])
-    model_f = mean_by_kind([a for t in fl for a in t.action], [x for f in flights for x in f.t_model_s])
+    actions_f = [a for t in fl for a in t.action]
+    times_f = mean_by_kind(actions_f, [x for f in flights for x in f.t_i_s])
+    model_f = mean_by_kind(actions_f, [x for f in flights for x in f.t_model_s])
     times_e = mean_by_kind([a for t in ev for a in t.action], np.concatenate([env_step_times_s(t) for t in ev])
                            if ev else [])
     parted = all(f.t_parts_s is not None for f in flights)
-    actions_f = [a for t in fl for a in t.action]
     parts_f = {p: mean_by_kind(actions_f, [x[p] for f in flights for x in f.t_parts_s]) if parted else None
-               for p in PARTS}
+               for p in STEP_PARTS}
     steps = {}
     for kind in KINDS:
         f, e, m = times_f[kind]["mean_s"], times_e[kind]["mean_s"], model_f[kind]["mean_s"]
         steps[kind] = {"flight_steps": times_f[kind]["steps"], "flight_mean_s": f, "env_steps": times_e[kind]["steps"],
                        "env_mean_s": e, "ratio": ratio(f, e), "flight_model_mean_s": m,
                        "flight_over_model": ratio(f, m),
-                       "parts_mean_s": {p: parts_f[p][kind]["mean_s"] for p in PARTS} if parted else None}
+                       "parts_mean_s": {p: parts_f[p][kind]["mean_s"] for p in STEP_PARTS} if parted else None}
     return {
         "missions": len(flights), "scenes": [t.scene_seed for t in fl],
         "itb_t_all": _side_by_side(_mean([t.itb_t(seconds) for t in fl]), _mean([t.itb_t(seconds) for t in ev])),

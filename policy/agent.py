@@ -59,8 +59,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from flight.timing import REQUEST, STAY
-from perception.threads import ThreadLimits
 from logs.files import atomic_write
+from perception.threads import ThreadLimits
 from perception.weights import check_state, read_checked
 from policy.cached import POOLS, CachedNet, feature_dim
 from policy.qnet import TRACK_FEATURES, RecurrentQNet, scale_view, track_summary  # noqa: F401 (re-exported)

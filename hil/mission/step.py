@@ -41,6 +41,7 @@ import numpy as np
 from flight.geometry import DiskConfig
 from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, REQUEST, RIGHT, STAY, TimingConfig,
                            step_time_s)
+from logs.records import STEP_PARTS
 from perception.tracker import Tracker
 from policy.reward import RewardConfig, step_reward
 from policy.state import draw_state, position_vector
@@ -120,7 +121,7 @@ def step_parts(t0: float, t_frame: float, t_decided: float, t_end: float) -> dic
     marks = [t0]
     for t in (t_frame, t_decided, t_end):
         marks.append(max(marks[-1], t))
-    return {name: marks[i + 1] - marks[i] for i, name in enumerate(("frame_wait", "decide", "act"))}
+    return {name: marks[i + 1] - marks[i] for i, name in enumerate(STEP_PARTS)}
 
 
 @dataclass
