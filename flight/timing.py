@@ -19,6 +19,11 @@ The paper leaves open how long a stay without a training round lasts. We charge 
 by default equal to ``t_train_s``: the agent decides at the trainee's cadence, so standing still
 costs the same whether or not a tracked box is there to train on, and the agent gains nothing by
 idling instead of training. Set ``t_idle_s`` to make another choice explicit.
+
+**Extras (ours, off by default).** ``move_extra_s``, ``stay_extra_s`` and ``request_extra_s`` add
+a fixed time to every step of their kind: what a flight takes beyond the model (the goto command,
+speeding up, braking inside the acceptance radius, the wait for a fresh frame), as the flight
+check measures it (``hil.flight_gap``). Zero, the default, is the paper's model.
 """
 from __future__ import annotations
 
@@ -33,6 +38,11 @@ ACTION_NAMES = ("stay", "request", "left", "right", "forward", "backward")
 def _check_positive(name: str, value: float) -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be positive and finite, got {value!r}")
+
+
+def _check_extra(name: str, value: float) -> None:
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name} must be a finite number of seconds ≥ 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -68,11 +78,19 @@ class TimingConfig:
     t_idle_s: float | None = None
     """Time of a stay without a training round; ``None`` means ``t_train_s`` (our choice, see module
     docstring: the paper does not say)."""
+    move_extra_s: float = 0.0
+    """Added to every move's t_i (left, right, forward, backward): a flight's own overhead (ours; 0 = the paper)."""
+    stay_extra_s: float = 0.0
+    """Added to every stay's t_i (ours; 0 = the paper)."""
+    request_extra_s: float = 0.0
+    """Added to every request's t_i (ours; 0 = the paper)."""
 
     def __post_init__(self) -> None:
         _check_positive("TimingConfig.t_click_s", self.t_click_s)
         if self.t_idle_s is not None:
             _check_positive("TimingConfig.t_idle_s", self.t_idle_s)
+        for name in ("move_extra_s", "stay_extra_s", "request_extra_s"):
+            _check_extra(f"TimingConfig.{name}", getattr(self, name))
 
     @property
     def s_a_mps(self) -> float:
@@ -110,16 +128,16 @@ def step_time_s(cfg: TimingConfig, action: int, *, r_m: float, dr_m: float, dalp
 
     ``r_m`` is the radius the step starts from (an orbital step is flown on that orbit);
     ``trained`` says whether a training round ran during the step; ``annotated`` (requests only)
-    says whether the operator had something to annotate.
+    says whether the operator had something to annotate. The step's kind's extra is added.
     """
     if action == STAY:
-        return cfg.t_train_s if trained else cfg.idle_s
+        return (cfg.t_train_s if trained else cfg.idle_s) + cfg.stay_extra_s
     if action == REQUEST:
-        return cfg.t_click_s + cfg.t_train_s if annotated else cfg.t_click_s
+        return (cfg.t_click_s + cfg.t_train_s if annotated else cfg.t_click_s) + cfg.request_extra_s
     if action in (LEFT, RIGHT):
         t_move = t_move_orbital_s(r_m, dalpha_deg, cfg.s_a_mps)
     elif action in (FORWARD, BACKWARD):
         t_move = t_move_radial_s(dr_m, cfg.s_a_mps)
     else:
         raise ValueError(f"action {action!r} is not one of 0..5 ({', '.join(ACTION_NAMES)})")
-    return max(t_move, cfg.t_train_s) if trained else t_move
+    return (max(t_move, cfg.t_train_s) if trained else t_move) + cfg.move_extra_s

@@ -43,7 +43,8 @@ undefined otherwise) and P_0 is below the win threshold (an episode won before i
 teaches nothing): after ``MAX_VIEW_DRAWS`` draws the env takes another pool scene, and a forced
 ``scene_seed`` that cannot be fixed that way is an error.
 
-**Time** ``t_i`` per :mod:`flight.timing`; ``info["t_elapsed"]`` accumulates it.
+**Time** ``t_i`` per :mod:`flight.timing` (with ``step_extra_s`` added, zero by default);
+``info["t_elapsed"]`` accumulates it.
 
 **Reward** per :mod:`policy.reward`: ``R_T = w_p·R_l + (1 − w_p)·(w_n·R_behave + (1 − w_n)·R_time)``
 on the AP over the episode's reward views; ``R_T = 1`` on a win.
@@ -74,7 +75,7 @@ import numpy as np
 from gymnasium import spaces
 
 from flight.geometry import DiskConfig
-from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, PLATFORMS, REQUEST, RIGHT, STAY,
+from flight.timing import (ACTION_NAMES, BACKWARD, FORWARD, LEFT, PLATFORMS, REQUEST, RIGHT,
                            TimingConfig, step_time_s)
 from perception.metrics import average_precision_dense
 from perception.tracker import Tracker, TrackerConfig
@@ -110,6 +111,10 @@ class EnvConfig:
     """t_click: one human annotation (paper: 0.9 s)."""
     t_idle_s: float | None = None
     """A stay without training; None = t_train (our choice; flight.timing explains)."""
+    step_extra_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Seconds added to every move's, stay's and request's t_i (in that order): a flight's own
+    overhead over the time model, as the flight check measures it (ours, ``hil.flight_gap``;
+    zeros, the default, are the paper's model)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """w_p, w_n, c_t and the win condition (policy.reward)."""
     mode: str = "train"
@@ -153,7 +158,7 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.max_steps must be at least 1, got {self.max_steps}")
         if not self.eval_seconds > 0:
             raise ValueError(f"EnvConfig.eval_seconds must be positive, got {self.eval_seconds}")
-        self.timing  # validates t_click_s and t_idle_s
+        self.timing  # validates t_click_s, t_idle_s and step_extra_s
         if not isinstance(self.trainee_config, TraineeConfig):
             raise ValueError(f"EnvConfig.trainee_config must be a TraineeConfig, got "
                              f"{type(self.trainee_config).__name__}")
@@ -163,7 +168,14 @@ class EnvConfig:
 
     @property
     def timing(self) -> TimingConfig:
-        return TimingConfig(PLATFORMS[self.platform], t_click_s=self.t_click_s, t_idle_s=self.t_idle_s)
+        try:
+            extra = tuple(self.step_extra_s)
+        except TypeError:
+            extra = ()
+        if len(extra) != 3:
+            raise ValueError(f"EnvConfig.step_extra_s must be 3 numbers (move, stay, request), got {self.step_extra_s!r}")
+        return TimingConfig(PLATFORMS[self.platform], t_click_s=self.t_click_s, t_idle_s=self.t_idle_s,
+                            move_extra_s=extra[0], stay_extra_s=extra[1], request_extra_s=extra[2])
 
 
 class CuriosityEnv(gym.Env):

@@ -35,12 +35,16 @@ def add_parser(sub) -> None:
         "flight.json, flight_p_telapsed.png,\n  flights/ROW/scene_SEED.json (a record per mission), "
         "env/episodes/..., and missions/ROW/scene_SEED/\n  (each mission's MCAP log and process logs: large; "
         "commit without them: git add DIR ':!DIR/missions')\n\n"
+        "--flight --gap (flies nothing): splits each flown row's flight / environment ITB_t into timing (the "
+        "environment\n  with the flight's step times), actions (the flight's actions replayed in the environment) "
+        "and perception\n  (the flight against that replay); writes gap.md and gap.json into --out (hil.flight_gap)\n\n"
         "examples:\n  curiosity evaluate --scenes 5 --out out/eval5          # a quick look\n"
         "  curiosity evaluate                                       # the paper's 50 scenes into docs/results\n"
         "  curiosity evaluate --ray                                 # as tasks of a local Ray instance\n"
         "  curiosity evaluate --ray HOST:6379                       # on a Ray cluster (curiosity installed on every node)\n"
         "  curiosity evaluate --flight --scenes 1 --out out/flight1 # the flight check on one scene (about 8 min)\n"
-        "  curiosity evaluate --flight --rows heuristic_A --seconds 30 --speed 6   # a smoke run of the machinery")
+        "  curiosity evaluate --flight --rows heuristic_A --seconds 30 --speed 6   # a smoke run of the machinery\n"
+        "  curiosity evaluate --flight --gap --out docs/results/flight   # where those missions part from the environment")
     p.add_argument("--scenes", type=int, default=None,
                    help="the first N evaluation seeds (default 50, the paper's; 5 with --flight)")
     p.add_argument("--seconds", type=float, default=300.0,
@@ -60,6 +64,9 @@ def add_parser(sub) -> None:
                         "agent_A_on_A,agent_B_on_B,heuristic_A,heuristic_B)")
     p.add_argument("--flight", action="store_true",
                    help="the flight check: fly the rows as SITL missions and compare them with the environment")
+    p.add_argument("--gap", action="store_true",
+                   help="with --flight: fly nothing; split the flight / environment ratios of the missions in --out "
+                        "into timing, actions and perception (gap.md, gap.json)")
     p.add_argument("--speed", type=float, default=None,
                    help="with --flight: the SITL speed factor, vehicle seconds per wall second (default 3; "
                         "a faster one inflates the flight's step times on a loaded machine)")
@@ -82,8 +89,10 @@ def run(args) -> int:
     from hil.cli import UsageError
     from policy.evaluate import ROW_BY_KEY, EvaluateConfig, run_evaluation
 
+    if args.gap and not args.flight:
+        raise UsageError("--gap reads a flight check's missions: use it with --flight")
     if args.flight:
-        return run_flight(args)
+        return run_flight_gap(args) if args.gap else run_flight(args)
     if args.speed is not None:
         raise UsageError("--speed is the flight check's: use it with --flight")
     if args.jobs is not None and args.jobs < 1:
@@ -124,3 +133,21 @@ def run_flight(args) -> int:
     if args.json:
         print(json.dumps(summary))
     return 1 if failed else 0
+
+
+def run_flight_gap(args) -> int:
+    from hil.cli import UsageError
+    from hil.flight_gap import run_flight_gap as gap
+    from policy.evaluate import ROW_BY_KEY
+
+    if args.jobs is not None or args.ray is not None or args.speed is not None or args.scenes is not None:
+        raise UsageError("--gap reads the missions already in --out: --jobs, --ray, --speed and --scenes are not for it")
+    out = args.out or Path("docs/results/flight")
+    try:
+        summary = gap(out, rows=_rows(args.rows, ROW_BY_KEY), agents=args.agents)   # and docs/results' episodes
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    print((out / "gap.md").read_text())
+    if args.json:
+        print(json.dumps(summary))
+    return 0

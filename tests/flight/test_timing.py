@@ -71,3 +71,32 @@ def test_unknown_action_and_platform():
         t(A, 6, R_MAX, False)
     with pytest.raises(ValueError, match="platform 'C'"):
         A.with_platform("C")
+
+
+def test_each_kind_of_step_takes_its_own_extra_and_zero_is_the_papers_model():
+    x = TimingConfig(PLATFORM_A, move_extra_s=0.2, stay_extra_s=0.05, request_extra_s=0.1)
+    for action in (LEFT, RIGHT, FORWARD, BACKWARD):
+        for trained in (False, True):
+            assert t(x, action, R_MAX, trained) == pytest.approx(t(A, action, R_MAX, trained) + 0.2, abs=1e-12)
+    assert t(x, STAY, R_MAX, True) == pytest.approx(0.305 + 0.05, abs=1e-12)
+    assert t(x, STAY, R_MAX, False) == pytest.approx(0.305 + 0.05, abs=1e-12)
+    assert t(x, REQUEST, R_MAX, True) == pytest.approx(0.9 + 0.305 + 0.1, abs=1e-12)
+    assert t(x, REQUEST, R_MAX, True, annotated=False) == pytest.approx(0.9 + 0.1, abs=1e-12)
+    assert t(TimingConfig(PLATFORM_A, 0.9, None, 0.0, 0.0, 0.0), LEFT, R_MAX, False) == t(A, LEFT, R_MAX, False)
+
+
+@pytest.mark.parametrize("bad", [-0.1, math.nan, math.inf, True, "0.2"])
+def test_a_bad_extra_is_refused_naming_it(bad):
+    for name in ("move_extra_s", "stay_extra_s", "request_extra_s"):
+        with pytest.raises(ValueError, match=name):
+            TimingConfig(PLATFORM_A, **{name: bad})
+
+
+def test_the_envs_step_extras_reach_its_time_model_and_bad_ones_are_refused():
+    from policy.env import EnvConfig
+    timing = EnvConfig(platform="B", step_extra_s=(0.3, 0.1, 0.2)).timing
+    assert (timing.move_extra_s, timing.stay_extra_s, timing.request_extra_s) == (0.3, 0.1, 0.2)
+    assert EnvConfig().timing == A
+    for bad in ((0.1, 0.2), 0.2, (0.1, -1.0, 0.0)):
+        with pytest.raises(ValueError, match="extra"):
+            EnvConfig(step_extra_s=bad)
