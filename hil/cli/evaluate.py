@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 
@@ -35,9 +36,10 @@ def add_parser(sub) -> None:
         "flight.json, flight_p_telapsed.png,\n  flights/ROW/scene_SEED.json (a record per mission), "
         "env/episodes/..., and missions/ROW/scene_SEED/\n  (each mission's MCAP log and process logs: large; "
         "commit without them: git add DIR ':!DIR/missions')\n\n"
-        "--flight --gap (flies nothing): splits each flown row's flight / environment ITB_t into timing (the "
-        "environment\n  with the flight's step times), actions (the flight's actions replayed in the environment) "
-        "and perception\n  (the flight against that replay); writes gap.md and gap.json into --out (hil.flight_gap)\n\n"
+        "the gap (written after every --flight; --flight --gap writes it alone and flies nothing): each flown "
+        "row's\n  flight / environment ITB_t split into timing (the environment with the flight's step times), "
+        "actions (the\n  flight's actions replayed in the environment) and perception (the flight against that "
+        "replay): gap.md,\n  gap.json under --out (hil.flight_gap)\n\n"
         "examples:\n  curiosity evaluate --scenes 5 --out out/eval5          # a quick look\n"
         "  curiosity evaluate                                       # the paper's 50 scenes into docs/results\n"
         "  curiosity evaluate --ray                                 # as tasks of a local Ray instance\n"
@@ -125,6 +127,14 @@ def run_flight(args) -> int:
         speed=DEFAULT_SPEED if args.speed is None else args.speed, out=out, agents=args.agents,
         rows=_rows(args.rows, ROW_BY_KEY) or DEFAULT_ROWS))
     print((out / "flight.md").read_text())
+    flown = tuple(k for k, r in summary["rows"].items() if r["status"] == "ran" and r["missions_flown"])
+    if flown:                                      # where the flight parts from the environment (flies nothing)
+        from hil.flight_gap import run_flight_gap as gap
+        try:
+            summary["gap"] = gap(out, rows=flown, agents=args.agents)
+            print(f"where the flight parts from the environment (timing, actions, perception): {out / 'gap.md'}")
+        except ValueError as e:
+            print(f"curiosity evaluate --flight: no gap page: {e}", file=sys.stderr)
     failed = [m for m in summary["missions"] if m["status"] != "flown"]
     print(f"{summary['missions_flown_now']} missions flown now ({len(failed)} failed), "
           f"{summary['missions_on_disk']} already on disk, {summary['flight_wall_s']:.0f} s wall time in flight, "

@@ -187,6 +187,14 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
     motion = [t for t, a in zip(t_env, env["action"]) if a >= 2]
     assert c["step_time_s"]["Motion"]["env_mean_s"] == pytest.approx(np.mean(motion))
 
+    # the gap page: the real mission's actions replayed in the environment, which still plays its episode
+    gap = json.loads((out / "gap.json").read_text())["rows"]["heuristic_A"]
+    assert "where the flight parts from the environment" in stdout and (out / "gap.md").is_file()
+    moves = [(s["t_i_s"] - s["t_model_s"]) for s in steps if s["action"] >= 2]
+    assert gap["step_extra_s"]["Motion"] == pytest.approx(float(np.mean(moves)) if moves else 0.0, abs=1e-9)
+    assert gap["all"]["itb_t"]["flight"] == pytest.approx(c["itb_t_all"]["flight"])
+    assert gap["all"]["itb_t"]["env"] == pytest.approx(c["itb_t_all"]["env"])
+
     # a rerun finds the mission on disk and flies nothing
     log_mtime = log.stat().st_mtime_ns
     rc, stdout, _ = _run(args, capsys)
