@@ -150,7 +150,8 @@ def _e(v) -> str:
 
 
 def gap_markdown(summary: dict) -> str:
-    """``gap.md``: per row and window the five traces' mean ITB_t and the factors, then each row's extras."""
+    """``gap.md``: per row and window the five traces' mean ITB_t and the factors, each row's extras,
+    the figures per scene, and the timing factor over the evaluation's episodes where there is one."""
     s = summary
     whole = "5 min" if s["seconds"] == 300 else f"{s['seconds']:g} s"
     lines = [f"### Where the flight parts from the environment: timing, actions, perception ({len(s['seeds'])} scenes, "
@@ -176,6 +177,15 @@ def gap_markdown(summary: dict) -> str:
         x, n = row["step_extra_s"], row["steps"]
         lines.append("| " + " | ".join([row["platform"], row["label"]] + [f"{x[k]:+.3f}" for k in KINDS]
                                        + [f"{n[t]:.1f}" for t in ("env", "timed", "flight")]) + " |")
+    lines += ["", "Per scene (ITB_t, ×1e-3; the scene whose factor is far from 1 is where to look):", "",
+              "| platform | strategy | scene | window | env | timed | replay | flight |", "|---|---|---|---|---|---|---|---|"]
+    for row in s["rows"].values():
+        for i, seed in enumerate(row["scenes"]):
+            for window, name in (("1min", "first min"), ("all", whole)):
+                ps = row[window]["per_scene"]
+                lines.append("| " + " | ".join([row["platform"], row["label"], str(seed), name]
+                                               + [f"{1e3 * ps[t][i]:.2f}" for t in ("env", "timed", "replay", "flight")])
+                             + " |")
     timed = {k: r for k, r in s["rows"].items() if r.get("timing_on_evaluation")}
     if timed:
         lines += ["", f"The timing factor alone on the evaluation's episodes ({s['evaluation']}/episodes): each episode "

@@ -142,7 +142,9 @@ def test_the_gap_of_a_folder_splits_a_slower_flight_and_refuses_stale_episodes(t
     assert f["perception"] == 1.0 and f["actions"] == pytest.approx(1.0)
     assert f["timing"] == pytest.approx(f["total"])
     assert g["1min"]["itb_t"]["env"] == pytest.approx(env_trace.itb_t(40.0))
-    assert "Heuristic w/ A's params" in (out / "gap.md").read_text() and (out / "gap.json").exists()
+    md = (out / "gap.md").read_text()
+    assert "Heuristic w/ A's params" in md and (out / "gap.json").exists()
+    assert f"| A | Heuristic w/ A's params | 0 | first min | {1e3 * env_trace.itb_t(40.0):.2f} |" in md
 
     # through the command: the same page printed
     assert main(["evaluate", "--flight", "--gap", "--out", str(out)]) == 0
