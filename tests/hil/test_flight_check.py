@@ -17,6 +17,7 @@ from hil.flight_compare import compare_row, flight_trace
 from perception.trainee import TraineeConfig
 from policy.evaluate import ROW_BY_KEY, AgentSet
 from tests.policy.test_evaluate import _trace as _env    # (seed, p0, [(t_elapsed_s, ap, action)])
+from tests.scripts import load_script
 
 
 def _steps(p0, rows):
@@ -194,6 +195,11 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
     assert gap["step_extra_s"]["Motion"] == pytest.approx(float(np.mean(moves)) if moves else 0.0, abs=1e-9)
     assert gap["all"]["itb_t"]["flight"] == pytest.approx(c["itb_t_all"]["flight"])
     assert gap["all"]["itb_t"]["env"] == pytest.approx(c["itb_t_all"]["env"])
+
+    # scripts/capture_offset.py on the real log: every step after the first, taken near its grid point
+    got = load_script("capture_offset").offsets(str(log))
+    assert len(got) == len(steps) - 1 and all(0.0 <= d < 3.0 for d, _ in got)
+    assert [a for _, a in got] == [s["action"] for s in steps[:-1]]
 
     # a rerun finds the mission on disk and flies nothing
     log_mtime = log.stat().st_mtime_ns

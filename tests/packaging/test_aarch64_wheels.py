@@ -11,7 +11,6 @@ wheels: the bounds are the truth, not a guess. One pip process per Python, all a
 """
 from __future__ import annotations
 
-import importlib.util
 import re
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -22,10 +21,10 @@ from packaging.specifiers import SpecifierSet
 from packaging.utils import canonicalize_name
 from packaging.version import Version
 
+from tests.scripts import load_script
+
 ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("aarch64_wheels", ROOT / "scripts" / "aarch64_wheels.py")
-wheels = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(wheels)
+wheels = load_script("aarch64_wheels")
 
 PROJECT = wheels.project()
 COMPANION = PROJECT["dependencies"]

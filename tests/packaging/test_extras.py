@@ -7,7 +7,7 @@ process it starts. (``scripts/check-aarch64.sh`` does the same with a real insta
 """
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 import os
 import subprocess
@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from hil.cli.extras import MissingExtra, missing_extra, require
+from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 NOSIM = Path(__file__).resolve().parent / "nosim"
@@ -89,9 +90,7 @@ def test_service_install_without_the_sim_extra(tmp_path):
 @pytest.mark.slow
 def test_companion_job_without_the_sim_extra(tmp_path):
     """The daemon's step on a SITL camera frame: base trainee, shipped agent, detect, one decision."""
-    spec = importlib.util.spec_from_file_location("companion_job", ROOT / "scripts" / "companion_job.py")
-    job = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(job)
+    job = load_script("companion_job")
     frame = tmp_path / "frame.jpg"
     made = job.make_frame(frame)               # the SITL host's part: this process has the sim extra
     assert made["size"] == [748, 420] and frame.stat().st_size > 10_000

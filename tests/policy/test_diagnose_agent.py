@@ -1,15 +1,13 @@
 """scripts/diagnose_agent.py on a shipped agent: one short validation episode, its letters and shares."""
-import importlib.util
 from pathlib import Path
+
+from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("diagnose_agent", ROOT / "scripts" / "diagnose_agent.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("diagnose_agent")
 
 
 def test_the_diagnosis_prints_every_step_and_shares_that_add_up(capsys):
