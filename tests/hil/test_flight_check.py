@@ -200,6 +200,12 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
     got = load_script("capture_offset").offsets(str(log))
     assert len(got) == len(steps) - 1 and all(0.0 <= d < 3.0 for d, _ in got)
     assert [a for _, a in got] == [s["action"] for s in steps[:-1]]
+    # scripts/flight_tracker_iou.py: its IoU by hand, and one value per decision that tracked, from the real log
+    tracker = load_script("flight_tracker_iou")
+    assert tracker.iou([0, 0, 2, 2], [1, 1, 3, 3]) == pytest.approx(1 / 7) and tracker.iou([0, 0, 1, 1], None) == 0.0
+    assert tracker.iou([0, 0, 2, 2], [0, 0, 2, 2]) == 1.0 and tracker.iou([0, 0, 1, 1], [np.nan] * 4) == 0.0
+    ious = tracker.flight_ious(str(log))
+    assert 0 < len(ious) <= len(steps) and all(0.0 <= v <= 1.0 for v in ious)
 
     # a rerun finds the mission on disk and flies nothing
     log_mtime = log.stat().st_mtime_ns
