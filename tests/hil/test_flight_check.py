@@ -206,6 +206,10 @@ def test_a_short_real_mission_is_flown_compared_and_not_flown_again(tmp_path, ca
     assert tracker.iou([0, 0, 2, 2], [0, 0, 2, 2]) == 1.0 and tracker.iou([0, 0, 1, 1], [np.nan] * 4) == 0.0
     ious = tracker.flight_ious(str(log))
     assert 0 < len(ious) <= len(steps) and all(0.0 <= v <= 1.0 for v in ious)
+    # scripts/flight_replica.py: the daemon's rounds made again from the log give its logged AP exactly
+    replica = load_script("flight_replica").replicate(str(log), "A", 0, 25)
+    assert replica["rounds"] > 0 and replica["max_abs_diff_logged"] == 0.0
+    assert len(replica["ap"]["env"]) == replica["rounds"] and len(replica["box_iou"]) == replica["rounds"]
 
     # a rerun finds the mission on disk and flies nothing
     log_mtime = log.stat().st_mtime_ns
