@@ -16,8 +16,9 @@ KEYS = ["p0_median", "rounds_to_085_median", "early_dip_median", "early_dip_max"
 
 @pytest.mark.slow
 def test_bench_trainee_prints_a_table_and_json_last(capsys):
+    # no Random or heuristic episodes here (their round figures: tests/policy/test_bench_trainee.py)
     assert main(["bench", "trainee", "--scenes", "2", "--split", "val", "--max-rounds", "50",
-                 "--repeats", "2", "--json"]) == 0
+                 "--repeats", "2", "--episode-seconds", "0", "--json"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     figures = json.loads(out[-1])
     for key in KEYS:
