@@ -201,15 +201,18 @@ def gap_markdown(summary: dict) -> str:
 
 # ----------------------------------------------------------------------------- environment
 
-def replay(env, flight: FlightTrace) -> tuple[Trace, Trace]:
+def replay(env, flight: FlightTrace, each_step=None) -> tuple[Trace, Trace]:
     """The flight's actions stepped in ``env`` (an evaluation-mode :class:`policy.env.CuriosityEnv`
     whose ``eval_seconds`` the actions' model time does not reach) on the flight's scene: the trace
-    at the environment's step times and the same steps at the flight's elapsed times."""
+    at the environment's step times and the same steps at the flight's elapsed times.
+    ``each_step(env, info)``, if given, is called after every step (to read the env's state there)."""
     s = flight.trace.scene_seed
     _, info = env.reset(seed=s, options={"scene_seed": s})
     model = Trace(scene_seed=s, p0=info["p0"])
     for a in flight.trace.action:
         _, _, terminated, truncated, info = env.step(int(a))
+        if each_step is not None:
+            each_step(env, info)
         model.add(info["t_elapsed"], info["ap"], a, a == REQUEST)
         if (terminated or truncated) and len(model.ap) < len(flight.trace.action):
             raise ValueError(f"scene {s}: the environment ended the replay after {len(model.ap)} of "

@@ -155,6 +155,16 @@ def annotations(t_ns: int, truth_box_px=None, tracked_box_px=None, detection_box
     return {"circles": [], "points": [p for p, _ in items], "texts": [t for _, t in items]}
 
 
+def annotation_boxes(message: dict) -> dict[str, list[float]]:
+    """An :func:`annotations` message read back: each box as x1, y1, x2, y2 by its label ("truth",
+    "tracked", or a detection's confidence; a later box of the same label wins)."""
+    out = {}
+    for points, text in zip(message["points"], message["texts"]):
+        xs, ys = [p["x"] for p in points["points"]], [p["y"] for p in points["points"]]
+        out[text["text"]] = [min(xs), min(ys), max(xs), max(ys)]
+    return out
+
+
 def location(t_ns: int, lat_deg, lon_deg, alt_m, heading_deg=None, position_covariance_m2=None,
              frame_id: str = "vehicle") -> dict:
     """A WGS84 fix; ``heading_deg`` clockwise from north; covariance 3×3 ENU in m² (or None)."""

@@ -30,26 +30,14 @@ import cv2
 import numpy as np
 
 from flight.timing import REQUEST
+from hil.flight_compare import flight_trace
+from hil.flight_gap import replay
 from logs.reader import read_log
+from logs.records import annotation_boxes
 from perception.frames import FrameGeometry
+from policy.teacher import iou
 
 ROWS = ("flight", "env", "flight frames, env boxes", "env views, flight boxes")
-
-
-def _labelled(annotation: dict) -> dict[str, list[float]]:
-    """The boxes of one ``/camera/annotations`` message by label ("truth", "tracked", a confidence)."""
-    out = {}
-    for p, t in zip(annotation["points"], annotation["texts"]):
-        xs, ys = [q["x"] for q in p["points"]], [q["y"] for q in p["points"]]
-        out[t["text"]] = [min(xs), min(ys), max(xs), max(ys)]
-    return out
-
-
-def iou(a, b) -> float:
-    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - w * h
-    return float(w * h / union) if union > 0 else 0.0
 
 
 def flight_rounds(path: str, view_size: int = 84) -> tuple[list[dict], list[tuple[np.ndarray, np.ndarray]]]:
@@ -76,16 +64,16 @@ def flight_rounds(path: str, view_size: int = 84) -> tuple[list[dict], list[tupl
             if got is not None and got.get("box_px") is not None:
                 box = geometry.box_to_view(np.asarray(got["box_px"], float))
         else:
-            box = _labelled(annotation).get("tracked")
+            box = annotation_boxes(annotation).get("tracked")
             box = None if box is None else geometry.box_to_view(np.asarray(box, float))
         if box is not None:
             rounds.append((index, geometry.view(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)), np.asarray(box, np.float32)))
     return steps, rounds
 
 
-def env_rounds(env, scene_seed: int, actions) -> list[tuple[int, np.ndarray]]:
-    """``actions`` stepped in ``env`` on the scene: the (view index, box) of each of its rounds."""
-    env.reset(seed=0, options={"scene_seed": scene_seed})
+def env_rounds(env, flight) -> list[tuple[int, np.ndarray]]:
+    """The flight's actions stepped in ``env`` (:func:`hil.flight_gap.replay`): the (view index,
+    box) of each of the environment's rounds."""
     got, real = [], env.trainee.train_round_cached
 
     def recorded(cache, view, box):
@@ -93,8 +81,7 @@ def env_rounds(env, scene_seed: int, actions) -> list[tuple[int, np.ndarray]]:
         return real(cache, view, box)
     env.trainee.train_round_cached = recorded
     try:
-        for a in actions:
-            env.step(int(a))
+        replay(env, flight)
     finally:
         env.trainee.train_round_cached = real
     return got
@@ -108,7 +95,7 @@ def replicate(path: str, platform: str, scene_seed: int, n_rounds: int) -> dict:
     env = CuriosityEnv(EnvConfig(platform=platform, mode="eval", eval_seconds=1e6, eval_seeds=(scene_seed,),
                                  prefetch=False, memory_scenes=1))
     try:
-        envs = env_rounds(env, scene_seed, [s["action"] for s in steps])
+        envs = env_rounds(env, flight_trace(steps, scene_seed))
         views, boxes = env.views.rgb.reshape(-1, *env.views.rgb.shape[-3:]), env.views.box.reshape(-1, 4)
         trainee = Trainee(env.trainee.cfg)
     finally:

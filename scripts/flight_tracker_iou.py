@@ -3,7 +3,7 @@
 For each mission of a flight check's row: every decision's tracked box against the SITL's true
 box in the same frame (``/camera/annotations``: the boxes labelled "tracked" and "truth"; IoU 0
 where the subject is not in view), and the flight's actions replayed in the environment
-(``hil.flight_gap.replay``'s stepping) with the environment's tracked box after each step against
+(``hil.flight_gap.replay``) with the environment's tracked box after each step against
 the view's true box. Prints per scene the decisions with a tracked box, their mean IoU and the
 share under 0.5, both ways; ``--json`` one JSON object per scene.
 
@@ -20,17 +20,10 @@ from pathlib import Path
 import numpy as np
 
 from hil.flight_compare import FlightTrace
+from hil.flight_gap import replay
 from logs.reader import read_log
-
-
-def iou(a, b) -> float:
-    """IoU of two (x1, y1, x2, y2) boxes; 0 when either is missing."""
-    if a is None or b is None or not np.all(np.isfinite(b)):
-        return 0.0
-    w = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    h = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - w * h
-    return float(w * h / union) if union > 0 else 0.0
+from logs.records import annotation_boxes
+from policy.teacher import iou      # 0 where either box is missing or NaN (the subject out of view)
 
 
 def flight_ious(log_path: str) -> list[float]:
@@ -38,10 +31,7 @@ def flight_ious(log_path: str) -> list[float]:
     log = read_log(log_path, topics=("/camera/annotations",))
     out = []
     for _, m in log.messages["/camera/annotations"]:
-        boxes = {}
-        for p, t in zip(m["points"], m["texts"]):
-            xs, ys = [q["x"] for q in p["points"]], [q["y"] for q in p["points"]]
-            boxes[t["text"]] = [min(xs), min(ys), max(xs), max(ys)]
+        boxes = annotation_boxes(m)
         if "tracked" in boxes:
             out.append(iou(boxes["tracked"], boxes.get("truth")))
     return out
@@ -49,13 +39,12 @@ def flight_ious(log_path: str) -> list[float]:
 
 def env_ious(env, flight: FlightTrace) -> list[float]:
     """The flight's actions stepped in ``env``: per step with a tracked box, its IoU with the view's true box."""
-    s = flight.trace.scene_seed
-    env.reset(seed=s, options={"scene_seed": s})
     out = []
-    for a in flight.trace.action:
-        env.step(int(a))
+
+    def tracked(env, _info):
         if env.track_box is not None:
             out.append(iou(list(env.track_box), env.views.box.reshape(-1, 4)[env.view_index]))
+    replay(env, flight, each_step=tracked)
     return out
 
 

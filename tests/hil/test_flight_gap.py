@@ -100,11 +100,13 @@ def test_a_replay_of_an_episodes_own_actions_is_that_episode_bit_for_bit(plain_e
     steps = np.diff(plain_episode.t_elapsed_s, prepend=0.0)
     flight = FlightTrace(retimed(plain_episode, np.cumsum(steps + 0.1)), list(steps + 0.1), list(steps))
     env = _env(4000.0)
+    seen = []
     try:
-        model, flown = replay(env, flight)
+        model, flown = replay(env, flight, each_step=lambda e, info: seen.append((e.steps, info["ap"])))
     finally:
         env.close()
     assert same_episode(model, plain_episode)
+    assert seen == [(i + 1, ap) for i, ap in enumerate(plain_episode.ap)]     # after every step, in order
     assert flown.ap == plain_episode.ap and flown.t_elapsed_s == flight.trace.t_elapsed_s
     short = _env(5.0)
     try:

@@ -74,6 +74,12 @@ def test_annotations_boxes_colours_and_labels(mission):
     colours = [tuple(p["outline_color"].values()) for p in two["points"]]
     assert len(set(colours[:3])) == 3 and colours[2] == colours[3]   # truth, tracked, detections differ
     assert all(p["type"] == 2 for p in two["points"])                  # LINE_LOOP: a closed box
+    # read back from the file as it was written: each box by its label
+    from logs.records import annotation_boxes
+    boxes = annotation_boxes(two)
+    assert list(boxes) == ["truth", "tracked", "0.90", "0.35"]
+    assert boxes["truth"] == [10, 5, 30, 25] and boxes["tracked"] == [11, 6, 29, 24]
+    assert annotation_boxes(ann[0]) == {"truth": [10, 5, 30, 25]}          # step 0: nothing tracked yet
 
 
 def test_location_and_transform(mission):
